@@ -1,0 +1,33 @@
+<!-- Scene for the lift robot: physics options, floor, lights and cameras around assets/lift_robot.xml. -->
+<mujoco model="lift_robot_scene">
+  <include file="lift_robot.xml"/>
+
+  <!-- dt = 1e-4 s (the paper's Simulink step is not given; MODEL_NOTES). Euler: the controller's
+       observers are Euler-discretised at the same step. teleop_mj overrides timestep from --dt. -->
+  <option timestep="1e-4" integrator="Euler" gravity="0 0 -9.81"/>
+
+  <!-- offscreen buffer sized for the largest video teleop_mj renders (1920x1080) -->
+  <visual>
+    <global offwidth="1920" offheight="1088" azimuth="90" elevation="-15"/>
+    <quality shadowsize="2048"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.83 0.85" rgb2="0.74 0.75 0.78" width="512" height="512"/>
+    <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" pos="0 -2 3" dir="0 0.6 -1" directional="true" castshadow="true"/>
+    <light name="fill" pos="-2 -1 2" dir="1 0.5 -1" directional="true" castshadow="false" diffuse="0.3 0.3 0.3"/>
+    <!-- the floor supports the body's feet (MuJoCo contact, solref on the feet) -->
+    <geom name="floor" type="plane" size="4 4 0.05" material="floor" contype="1" conaffinity="1" condim="1"/>
+    <!-- frames master, hand, slave and body from the front (-y), slightly above -->
+    <camera name="rig" pos="-0.2 -3.1 1.0" xyaxes="1 0 0 0 0.22 1" fovy="45"/>
+    <!-- close-up of slave tip under the body -->
+    <camera name="closeup" pos="0.75 -1.2 0.55" xyaxes="1 0 0 0 0.12 1" fovy="45"/>
+    <!-- close-up of the operator's hand on the master tip -->
+    <camera name="master_closeup" pos="-0.75 -1.0 0.6" xyaxes="1 0 0 0 0.1 1" fovy="45"/>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,37 @@
+"""Operator hand, eq. (4), and its desired path s_h^r (Sect. 4.1).
+
+In the stable reading of MODEL_NOTES the net operator term on the hand is lambda_h f_h: the hand
+yields to the force it feels. The hand's total force is therefore
+
+    M_h dds_h = M_h dds_h^r + k_h (ds_h^r - ds_h) + b_h (s_h^r - s_h) + lambda_h f_h
+
+of which the contact itself supplies f_h (f_h <= 0 while pressing: the master pushes the hand
+down); the muscles supply the rest, ``muscle_force``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from teleop_mj.params import Operator
+
+
+def desired_path(op: Operator, t: float) -> tuple[float, float, float]:
+    """(s_h^r, ds_h^r, dds_h^r): A (1 - e^-t) before t_turn, A (1 - e^(t - 2 t_turn)) until 2 t_turn, then 0.
+
+    Continuous everywhere; its slope flips sign at t_turn (the blip in the errors at t = 5 s).
+    """
+    A, T = op.s_ref_amp, op.t_turn
+    if t < T:
+        e = A * math.exp(-t)
+        return A - e, e, -e
+    if t < 2 * T:
+        e = A * math.exp(t - 2 * T)
+        return A - e, -e, -e
+    return 0.0, 0.0, 0.0
+
+
+def muscle_force(op: Operator, t: float, s_h: float, ds_h: float, f_h: float) -> float:
+    """Force [N] the operator's muscles put on the hand so that, with the contact's f_h, eq. (4) holds."""
+    s_r, ds_r, dds_r = desired_path(op, t)
+    return op.M_h * dds_r + op.k_h * (ds_r - ds_h) + op.b_h * (s_r - s_h) + (op.lambda_h - 1.0) * f_h

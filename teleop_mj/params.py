@@ -1,0 +1,216 @@
+"""Parameters of a run: frozen dataclasses, validated when made, SI units.
+
+Names follow the paper's symbols. Each field carries metadata (``unit``, ``doc``, ``check``): a
+range rule that ``__post_init__`` enforces, so a bad value raises ValueError naming the parameter
+and the allowed range. Variants are made with ``dataclasses.replace`` or, from the command line
+and TOML files, with teleop_mj.scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+# Range rules: name -> (predicate, text for the error message)
+_CHECKS = {
+    ">0": (lambda v: v > 0, "> 0"),
+    ">=0": (lambda v: v >= 0, ">= 0"),
+    "(0,1)": (lambda v: 0 < v < 1, "in the open interval (0, 1)"),
+    ">=1": (lambda v: v >= 1, ">= 1"),
+    "odd>0": (lambda v: v > 0 and v % 2 == 1, "a positive odd integer"),
+    "any": (lambda v: True, "finite"),
+}
+
+
+def param(default, unit: str, doc: str, check: str = "any", choices: tuple[str, ...] | None = None):
+    """A dataclass field with the metadata the validator and `teleop-mj scenarios` read."""
+    return field(default=default, metadata={"unit": unit, "doc": doc, "check": check, "choices": choices})
+
+
+class Validated:
+    """Mixin: validate every field against its metadata, then the class's own ``_check``."""
+
+    SECTION = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            where = f"{self.SECTION}.{f.name}"
+            choices = f.metadata.get("choices")
+            if choices:
+                if value not in choices:
+                    raise ValueError(f"{where} = {value!r}: must be one of {', '.join(choices)}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{where} = {value!r}: must be a number")
+            if f.type == "int" and not isinstance(value, int):
+                raise ValueError(f"{where} = {value!r}: must be an integer")
+            if not math.isfinite(value):
+                raise ValueError(f"{where} = {value!r}: must be a finite number")
+            ok, text = _CHECKS[f.metadata["check"]]
+            if not ok(value):
+                raise ValueError(f"{where} = {value!r}: must be {text}")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules of a section (override)."""
+
+
+@dataclass(frozen=True)
+class Sim(Validated):
+    """Time base of a run."""
+
+    SECTION = "sim"
+    duration: float = param(10.0, "s", "simulated time", ">0")
+    dt: float = param(1e-4, "s", "MuJoCo physics step", ">0")
+    control_every: int = param(1, "steps", "controller period in physics steps (torques held between)", ">=1")
+
+    def _check(self) -> None:
+        if self.dt > 1e-3:
+            raise ValueError(f"sim.dt = {self.dt!r}: must be <= 1e-3 s (the contact stiffness K_h needs a fine step)")
+        if self.duration / self.dt > 2e8:
+            raise ValueError(f"sim.duration / sim.dt = {self.duration / self.dt:.3g} steps: must be <= 2e8")
+
+
+@dataclass(frozen=True)
+class Teleop(Validated):
+    """Scaling of eq. (7) and the torque limit of Sect. 4.1."""
+
+    SECTION = "teleop"
+    alpha: float = param(0.2, "-", "motion scale: e_P = s_m - alpha s_s", ">0")
+    beta: float = param(0.04, "-", "force scale: e_F = f_h + beta f_e", ">0")
+    tau_max: float = param(500.0, "N m", "torque limit |tau_m|, |tau_s| <= tau_max", ">0")
+
+
+@dataclass(frozen=True)
+class Operator(Validated):
+    """Operator hand, eq. (4), and its desired path s_h^r (Sect. 4.1)."""
+
+    SECTION = "operator"
+    M_h: float = param(0.2525, "kg", "hand mass", ">0")
+    k_h: float = param(10.1, "N s/m", "hand damping toward the desired path", ">=0")
+    b_h: float = param(101.0, "N/m", "hand stiffness toward the desired path", ">0")
+    lambda_h: float = param(0.5, "-", "force feedback coefficient, f_h^H = (1 + lambda_h) f_h", ">=0")
+    s_ref_amp: float = param(0.2, "m", "amplitude of s_h^r = A (1 - e^-t), A (1 - e^(t - 2 t_turn))", ">=0")
+    t_turn: float = param(5.0, "s", "time the desired path turns back down (path ends at 2 t_turn)", ">0")
+
+
+@dataclass(frozen=True)
+class Body(Validated):
+    """Lifted body (environment), eq. (5)."""
+
+    SECTION = "body"
+    M_e: float = param(80.0, "kg", "mass of the lifted body", ">0")
+    g: float = param(9.81, "m/s^2", "gravitational acceleration", ">=0")
+    floor_timeconst: float = param(1e-3, "s", "MuJoCo solref time constant of the floor contact (>= 2 dt)", ">0")
+
+
+@dataclass(frozen=True)
+class Contact(Validated):
+    """True contact law of eq. (2) (Sect. 4.1: D_h = 1.1 D_hn, K_h = 0.95 K_hn, D_e = 0.9 D_en, K_e = 1.1 K_en)."""
+
+    SECTION = "contact"
+    D_h: float = param(1.1 * 25.882, "N s/m", "hand-master contact damping", ">=0")
+    K_h: float = param(0.95 * 28683.0, "N/m", "hand-master contact stiffness", ">0")
+    D_e: float = param(0.9 * 20.0, "N s/m", "slave-body contact damping", ">=0")
+    K_e: float = param(1.1 * 30000.0, "N/m", "slave-body contact stiffness", ">0")
+
+
+@dataclass(frozen=True)
+class Plant(Validated):
+    """True lever dynamics of Sect. 4.1 as multiples of the nominal model, and the contact kinematics.
+
+    a_m = a_mn (1 + da_m cos(pi t)), b_m = b_mn (1 + db_m sin(pi t)), g_m = g_mn (1 + dg_m sin q_m),
+    a_s = a_sn (1 + da_s cos(pi t)), b_s = b_sn (1 + db_s cos(2 pi t)), g_s = g_sn (1 + dg_s sin q_s),
+    tau_mext = tau_sext = tau_ext sin(2 pi t).
+    """
+
+    SECTION = "plant"
+    da_m: float = param(0.1, "-", "master inertia perturbation", ">=0")
+    db_m: float = param(-0.1, "-", "master Coriolis perturbation")
+    dg_m: float = param(0.1, "-", "master gravity perturbation")
+    da_s: float = param(0.2, "-", "slave inertia perturbation", ">=0")
+    db_s: float = param(0.1, "-", "slave Coriolis perturbation")
+    dg_s: float = param(0.1, "-", "slave gravity perturbation")
+    tau_ext: float = param(0.1, "N m", "amplitude of the external torques tau_mext, tau_sext")
+    kinematics: str = param("geometric", "-", "contact from MuJoCo geometry, or the paper's s = l q",
+                            choices=("geometric", "ideal"))
+
+    def _check(self) -> None:
+        for name in ("da_m", "da_s"):
+            if getattr(self, name) >= 1:
+                raise ValueError(f"plant.{name} = {getattr(self, name)!r}: must be < 1 (inertia stays positive)")
+
+
+@dataclass(frozen=True)
+class Nominal(Validated):
+    """Nominal model the controller knows (Sect. 2, 4.1): b_n = b_q q + b_dq dq; tau_ext unknown (0)."""
+
+    SECTION = "nominal"
+    a_mn: float = param(5.0, "kg m^2", "master inertia", ">0")
+    b_mn_q: float = param(-16.0, "N m/rad", "master b_mn coefficient of q_m")
+    b_mn_dq: float = param(-8.0, "N m s/rad", "master b_mn coefficient of dq_m")
+    g_mn: float = param(0.5, "N m", "master gravity torque")
+    a_sn: float = param(10.0, "kg m^2", "slave inertia", ">0")
+    b_sn_q: float = param(-10.0, "N m/rad", "slave b_sn coefficient of q_s")
+    b_sn_dq: float = param(-4.0, "N m s/rad", "slave b_sn coefficient of dq_s")
+    g_sn: float = param(0.5, "N m", "slave gravity torque")
+    D_hn: float = param(25.882, "N s/m", "hand-master contact damping", ">0")
+    K_hn: float = param(28683.0, "N/m", "hand-master contact stiffness", ">0")
+    D_en: float = param(20.0, "N s/m", "slave-body contact damping", ">0")
+    K_en: float = param(30000.0, "N/m", "slave-body contact stiffness", ">0")
+
+
+@dataclass(frozen=True)
+class TSM(Validated):
+    """Continuous terminal sliding mode, eqs. (26)-(28); gamma = gamma_p / gamma_q."""
+
+    SECTION = "tsm"
+    gamma_p: int = param(5, "-", "numerator p of gamma = p/q (odd, q < p < 2q)", "odd>0")
+    gamma_q: int = param(3, "-", "denominator q of gamma = p/q (odd)", "odd>0")
+    c_1: float = param(5.0, "-", "sliding manifold gain c_1", ">0")
+    eta_1: float = param(10.0, "-", "position TSM gain eta_1", ">0")
+    rho_1: float = param(0.5, "-", "position TSM exponent rho_1", "(0,1)")
+    K_P: float = param(10.0, "1/s^2", "position linear gain K_P", ">0")
+    eta_2: float = param(50.0, "-", "force TSM gain eta_2", ">0")
+    rho_2: float = param(0.5, "-", "force TSM exponent rho_2", "(0,1)")
+    K_F: float = param(20.0, "1/s", "force linear gain K_F", ">0")
+
+    def _check(self) -> None:
+        p, q = self.gamma_p, self.gamma_q
+        if not q < p < 2 * q:
+            raise ValueError(f"tsm.gamma_p/gamma_q = {p}/{q}: need q < p < 2q (1 < gamma < 2), e.g. 5/3")
+
+    @property
+    def gamma(self) -> float:
+        return self.gamma_p / self.gamma_q
+
+
+@dataclass(frozen=True)
+class Observer(Validated):
+    """ENDOB, eqs. (19)-(20): gains l^i = C(r, i) o^i, the coefficients of (s + o)^r (Hurwitz for o > 0)."""
+
+    SECTION = "observer"
+    r: int = param(3, "-", "Taylor order of the ENDOB (the `endob` method; `ndob` is r = 1)", ">=1")
+    o_P: float = param(100.0, "rad/s", "position observer pole o_P", ">0")
+    o_F: float = param(200.0, "rad/s", "force observer pole o_F", ">0")
+
+    def _check(self) -> None:
+        if self.r > 8:
+            raise ValueError(f"observer.r = {self.r}: must be <= 8 (higher orders are numerically ill-conditioned)")
+
+
+@dataclass(frozen=True)
+class Sensors(Validated):
+    """Measurement noise (white, Gaussian, from the run's seed); 0 is the paper's ideal sensors."""
+
+    SECTION = "sensors"
+    q_noise: float = param(0.0, "rad", "encoder noise std on q_m, q_s", ">=0")
+    dq_noise: float = param(0.0, "rad/s", "velocity noise std on dq_m, dq_s", ">=0")
+    f_noise: float = param(0.0, "N", "force sensor noise std on f_h, f_e", ">=0")
+
+
+SECTIONS: dict[str, type] = {
+    cls.SECTION: cls for cls in (Sim, Teleop, Operator, Body, Contact, Plant, Nominal, TSM, Observer, Sensors)
+}

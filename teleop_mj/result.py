@@ -1,0 +1,96 @@
+"""One result object per run: time plus named signals, all of one length (one sample per control step).
+
+Signals (SI units; s_* in m, f_* in N, tau_* in N m, u_P in m/s^2, u_F in N/s):
+
+    t, s_h, s_h_ref, s_m, s_s, s_e, f_h, f_e, e_P, de_P, e_F, u_P, u_F, tau_m, tau_s,
+    d_P, d_P_hat, d_F, d_F_hat, contact_h, contact_e, saturated (0/1), and q_m, dq_m, q_s, dq_s, ds_e.
+
+s_m = l_m q_m and s_s = l_s q_s are the paper's nominal kinematics (what the controller uses);
+e_P, de_P, e_F are the true tracking errors of eq. (7). The true lumped disturbances come from the
+simulated motion (MODEL_NOTES): d_P = dde_P - u_P' - f_1n and d_F = de_F - u_F' - f_2n, with the
+derivatives as forward differences over the control step (exactly what the observers see) and
+u' the virtual inputs the applied (clipped) torques produce. d_F, like d_F_hat, is 0 unless both
+contacts hold (eq. 12 holds only then).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from teleop_mj.nominal import NominalModel
+
+# columns of the per-step log written by teleop_mj.sim
+LOG_COLUMNS = ("t", "s_h", "s_h_ref", "q_m", "dq_m", "q_s", "dq_s", "s_e", "ds_e", "f_h", "f_e",
+               "u_P", "u_F", "tau_m", "tau_s", "d_P_hat", "d_F_hat", "contact_h", "contact_e", "saturated")
+
+SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_P", "e_F", "u_P", "u_F",
+           "tau_m", "tau_s", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h", "contact_e", "saturated",
+           "q_m", "dq_m", "q_s", "dq_s", "ds_e")
+
+
+@dataclass
+class Result:
+    signals: dict[str, np.ndarray]
+    scenario: object
+    controller: str
+    control_dt: float
+    steps: int
+    wall_s: float
+    seed: int
+    l_m: float
+    l_s: float
+    warnings: dict[str, int] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.signals["t"]
+
+    @classmethod
+    def from_log(cls, rows: np.ndarray, *, scenario, controller: str, plant, wall_s: float, steps: int,
+                 seed: int) -> "Result":
+        raw = {name: rows[:, i].copy() for i, name in enumerate(LOG_COLUMNS)}
+        control_dt = scenario.sim.dt * scenario.sim.control_every
+        sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt)
+        return cls(signals=sig, scenario=scenario, controller=controller, control_dt=control_dt, steps=steps,
+                   wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, warnings=plant.warnings())
+
+    def save_npz(self, path: Path) -> None:
+        np.savez(path, **{k: self.signals[k] for k in SIGNALS})
+
+    def replace(self, **kw) -> "Result":
+        return dataclasses.replace(self, **kw)
+
+
+def _forward_diff(x: np.ndarray, dt: float) -> np.ndarray:
+    d = np.empty_like(x)
+    if len(x) > 1:
+        d[:-1] = np.diff(x) / dt
+        d[-1] = d[-2]
+    else:
+        d[:] = 0.0
+    return d
+
+
+def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float) -> dict[str, np.ndarray]:
+    """All SIGNALS from the logged columns."""
+    alpha, beta = scenario.teleop.alpha, scenario.teleop.beta
+    md = NominalModel(n=scenario.nominal, alpha=alpha, beta=beta, l_m=l_m, l_s=l_s)
+    s = dict(raw)
+    s["s_m"] = l_m * raw["q_m"]
+    s["s_s"] = l_s * raw["q_s"]
+    s["e_P"] = s["s_m"] - alpha * s["s_s"]
+    s["de_P"] = l_m * raw["dq_m"] - alpha * l_s * raw["dq_s"]
+    s["e_F"] = raw["f_h"] + beta * raw["f_e"]
+    f_1n, f_2n = md.f_n(raw["q_m"], raw["dq_m"], raw["q_s"], raw["dq_s"], raw["f_h"], raw["f_e"])
+    u_P_applied, u_F_applied = md.virtual(raw["tau_m"], raw["tau_s"])
+    s["d_P"] = _forward_diff(s["de_P"], control_dt) - u_P_applied - f_1n
+    both = (raw["contact_h"] > 0) & (raw["contact_e"] > 0)
+    s["d_F"] = np.where(both, _forward_diff(s["e_F"], control_dt) - u_F_applied - f_2n, 0.0)
+    return {k: s[k] for k in SIGNALS}

@@ -1,0 +1,175 @@
+"""Scenarios: the presets of MODEL_NOTES ("lift", "paper"), TOML files and KEY=VALUE overrides.
+
+A scenario is one frozen value per section of teleop_mj.params. A TOML file names the preset it
+starts from (``preset = "paper"``; default "lift") and overrides keys by section::
+
+    preset = "lift"
+    [teleop]
+    beta = 0.05
+
+Every key is checked: unknown keys, wrong types and out-of-range values raise ValueError with a
+message that names the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from teleop_mj import params as P
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run depends on except the controller method and the seed."""
+
+    name: str = "lift"
+    sim: P.Sim = P.Sim()
+    teleop: P.Teleop = P.Teleop()
+    operator: P.Operator = P.Operator()
+    body: P.Body = P.Body()
+    contact: P.Contact = P.Contact()
+    plant: P.Plant = P.Plant()
+    nominal: P.Nominal = P.Nominal()
+    tsm: P.TSM = P.TSM()
+    observer: P.Observer = P.Observer()
+    sensors: P.Sensors = P.Sensors()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Fully resolved parameters, section by section (for summary.json)."""
+        out: dict[str, Any] = {"name": self.name}
+        for section in P.SECTIONS:
+            out[section] = dataclasses.asdict(getattr(self, section))
+        return out
+
+    def replace(self, overrides: dict[str, Any]) -> "Scenario":
+        """A copy with ``{"section.key": value}`` overrides, every key and value checked."""
+        by_section: dict[str, dict[str, Any]] = {}
+        for key, value in overrides.items():
+            section, name = split_key(key)
+            by_section.setdefault(section, {})[name] = _coerce(section, name, value)
+        changes = {s: dataclasses.replace(getattr(self, s), **kv) for s, kv in by_section.items()}
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
+    "lift": ("the paper's Sect. 4 with beta = 0.04: the operator's ~31 N lifts the 80 kg body (default)",
+             {"teleop.beta": 0.04}),
+    "paper": ("Sect. 4 verbatim (alpha = 0.2, beta = 0.1): the body stays on the floor, f_e peaks near 394 N",
+              {"teleop.beta": 0.1}),
+}
+
+
+def preset(name: str) -> Scenario:
+    if name not in PRESETS:
+        raise ValueError(f"unknown scenario preset {name!r}: choose one of {', '.join(PRESETS)} or give a .toml file")
+    return Scenario(name=name).replace(PRESETS[name][1])
+
+
+def split_key(key: str) -> tuple[str, str]:
+    section, dot, name = key.partition(".")
+    if not dot or section not in P.SECTIONS:
+        raise ValueError(f"unknown key {key!r}: keys are SECTION.NAME with SECTION one of {', '.join(P.SECTIONS)}"
+                         " (see `teleop-mj scenarios`)")
+    names = [f.name for f in dataclasses.fields(P.SECTIONS[section])]
+    if name not in names:
+        raise ValueError(f"unknown key {key!r}: section {section!r} has {', '.join(names)}")
+    return section, name
+
+
+def _coerce(section: str, name: str, value: Any) -> Any:
+    """Check a TOML/--set value's type against the field; strings from --set are parsed."""
+    f = next(f for f in dataclasses.fields(P.SECTIONS[section]) if f.name == name)
+    key = f"{section}.{name}"
+    if isinstance(value, str) and f.type != "str":
+        value = _parse_number(key, value, f.type)
+    if f.type == "str":
+        if not isinstance(value, str):
+            raise ValueError(f"{key} = {value!r}: must be a string")
+    elif isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{key} = {value!r}: must be a number")
+    elif f.type == "int":
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ValueError(f"{key} = {value!r}: must be an integer")
+            value = int(value)
+    else:
+        value = float(value)
+    return value
+
+
+def _parse_number(key: str, text: str, kind: str) -> int | float:
+    try:
+        value = int(text) if kind == "int" else float(text)
+    except ValueError:
+        raise ValueError(f"{key} = {text!r}: must be {'an integer' if kind == 'int' else 'a number'}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{key} = {text!r}: must be a finite number")
+    return value
+
+
+def parse_set(items: list[str]) -> dict[str, str]:
+    """``["teleop.beta=0.05", ...]`` -> ``{"teleop.beta": "0.05"}``."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. --set teleop.beta=0.05")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def load(spec: str) -> Scenario:
+    """A preset name, or a path to a .toml file that starts from a preset and overrides keys."""
+    if spec in PRESETS:
+        return preset(spec)
+    path = Path(spec)
+    if path.suffix != ".toml" and not path.exists():
+        raise ValueError(f"unknown scenario {spec!r}: choose one of {', '.join(PRESETS)} or give a .toml file")
+    if path.is_dir():
+        raise ValueError(f"scenario file {spec!r} is a folder: give a .toml file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"cannot read scenario file {spec!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"scenario file {spec!r} is not valid TOML: {exc}") from None
+    base = data.pop("preset", "lift")
+    if not isinstance(base, str):
+        raise ValueError(f"scenario file {spec!r}: preset must be a string, one of {', '.join(PRESETS)}")
+    overrides: dict[str, Any] = {}
+    for section, table in data.items():
+        if not isinstance(table, dict):
+            raise ValueError(f"scenario file {spec!r}: top-level key {section!r} must be a [section] table"
+                             f" (or `preset`); sections are {', '.join(P.SECTIONS)}")
+        for name, value in table.items():
+            overrides[f"{section}.{name}"] = value
+    try:
+        scenario = preset(base).replace(overrides)
+    except ValueError as exc:
+        raise ValueError(f"scenario file {spec!r}: {exc}") from None
+    return dataclasses.replace(scenario, name=path.stem)
+
+
+def describe() -> str:
+    """The presets and every settable key with its unit and default (`teleop-mj scenarios`)."""
+    lines = ["Presets:"]
+    for name, (doc, over) in PRESETS.items():
+        sets = ", ".join(f"{k} = {v}" for k, v in over.items())
+        lines.append(f"  {name:<8} {doc}  [{sets}]")
+    lines += ["", "Keys (--set SECTION.KEY=VALUE, or [SECTION] KEY = VALUE in a .toml file):"]
+    base = Scenario()
+    for section, cls in P.SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            default = getattr(getattr(base, section), f.name)
+            choices = f.metadata.get("choices")
+            extra = f" (one of {', '.join(choices)})" if choices else ""
+            lines.append(f"  {section + '.' + f.name:<24} {f.metadata['unit']:<10} default {default!r:<12}"
+                         f" {f.metadata['doc']}{extra}")
+    return "\n".join(lines)
