@@ -1,0 +1,1 @@
+"""teleop_mj: MuJoCo simulation of a bilateral teleoperation lift robot (ENDOB + continuous TSM)."""

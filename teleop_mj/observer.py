@@ -65,13 +65,15 @@ class ENDOB:
 
     def estimate(self, y: float) -> float:
         """d_hat from the current measured output y (eq. 19: eps = z + L y)."""
-        self.eps = [z + l * y for z, l in zip(self.z, self.L)]
-        self.d_hat = self.eps[0]
-        return self.d_hat
+        self.eps = eps = [z + l * y for z, l in zip(self.z, self.L)]
+        self.d_hat = eps[0]
+        return eps[0]
 
     def update(self, v: float) -> None:
-        """Advance z by one step with the input v = u + f_n actually applied over that step."""
-        eps, L, dt = self.eps, self.L, self.dt
+        """Advance z by one step with the input v = u + f_n actually applied over that step.
+
+        Row i of dz = (A - L C) eps - L v is eps[i + 1] - l^i (eps[0] + v), with eps[r] = 0.
+        """
+        eps, dt = self.eps, self.dt
         w = eps[0] + v
-        last = self.r - 1
-        self.z = [z + dt * ((eps[i + 1] if i < last else 0.0) - L[i] * w) for i, z in enumerate(self.z)]
+        self.z = [z + dt * (e_next - l * w) for z, l, e_next in zip(self.z, self.L, eps[1:] + [0.0])]

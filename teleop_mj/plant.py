@@ -31,20 +31,21 @@ import numpy as np
 from teleop_mj.operator import desired_path, muscle_force
 
 SCENE = Path(__file__).resolve().parent.parent / "assets" / "scene.xml"
-_INSTALLED_SCENE = Path(__file__).resolve().parent / "assets" / "scene.xml"
 
 JOINTS = ("master_hinge", "hand_slide", "slave_hinge", "body_slide")
-PAIRS = {"h": ("hand_pad", "master_tip"), "e": ("slave_tip", "body_underside")}
+# sensors of assets/lift_robot.xml, in their order in sensordata (checked at load)
+SENSORS = ("q_m", "dq_m", "q_s", "dq_s", "s_h", "ds_h", "s_e", "ds_e",
+           "gap_h", "normal_h", "fromto_h", "gap_e", "normal_e", "fromto_e")
 # both contact pairs face +z in the rest pose (pad top face, underside plate): the normal to use
 # while the signed distance is exactly 0 and MuJoCo's normal sensor reads 0
 _REST_NORMAL = (0.0, 0.0, 1.0)
 
 
 def scene_path() -> Path:
-    for path in (SCENE, _INSTALLED_SCENE):
-        if path.exists():
-            return path
-    raise FileNotFoundError(f"MJCF scene not found at {SCENE}: reinstall teleop_mj from its source tree")
+    if not SCENE.exists():
+        raise FileNotFoundError(f"MJCF scene not found at {SCENE}: install teleop_mj editable from its source"
+                                " tree (pip install -e .)")
+    return SCENE
 
 
 class LiftPlant:
@@ -64,10 +65,10 @@ class LiftPlant:
         self.ideal = scenario.plant.kinematics == "ideal"
 
         self.dof = {j: int(m.jnt_dofadr[m.joint(j).id]) for j in JOINTS}
-        if sorted(self.dof.values()) != list(range(m.nv)) or m.nu != 2:
-            raise ValueError(f"{xml}: expected exactly the joints {JOINTS} and two motors")
-        self.act = (m.actuator("tau_m").id, m.actuator("tau_s").id)
-        self.sensor = {m.sensor(i).name: (int(m.sensor_adr[i]), int(m.sensor_dim[i])) for i in range(m.nsensor)}
+        if [self.dof[j] for j in JOINTS] != list(range(m.nv)) or m.nu != 2:
+            raise ValueError(f"{xml or SCENE}: expected exactly the joints {JOINTS}, in this order, and two motors")
+        if (m.actuator("tau_m").id, m.actuator("tau_s").id) != (0, 1):
+            raise ValueError(f"{xml or SCENE}: expected the motors tau_m, tau_s in this order")
 
         # link inertia about each hinge, so armature = a(t) - link inertia gives exactly a(t)
         m.dof_armature[:] = 0.0
@@ -76,10 +77,11 @@ class LiftPlant:
         mujoco.mj_fullM(m, self.data, full)
         self.link_inertia = {j: float(full[self.dof[j], self.dof[j]]) for j in ("master_hinge", "slave_hinge")}
         # world-fixed hinge pivots and axes, and the lever lengths l = pivot-to-tip distance at q = 0
-        self.pivot = {j: tuple(self.data.joint(j).xanchor) for j in ("master_hinge", "slave_hinge")}
-        self.axis = {j: tuple(self.data.joint(j).xaxis) for j in ("master_hinge", "slave_hinge")}
+        self.pivot_m = (*self.data.joint("master_hinge").xanchor, *self.data.joint("master_hinge").xaxis)
+        self.pivot_s = (*self.data.joint("slave_hinge").xanchor, *self.data.joint("slave_hinge").xaxis)
         self.l_m = float(np.linalg.norm(self.data.site("master_tip_site").xpos - self.data.joint("master_hinge").xanchor))
         self.l_s = float(np.linalg.norm(self.data.site("slave_tip_site").xpos - self.data.joint("slave_hinge").xanchor))
+        self._cache()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -87,38 +89,52 @@ class LiftPlant:
         """Rest state of Sect. 4.1: all at 0, body settled on the floor, both contacts just touching."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        self._set_inertia(0.0)
+        self.t = 0.0
+        self._set_inertia()
         # let the body settle into MuJoCo's soft floor (levers and hand held, no contact law)
         settle = max(0.1, 50 * self.scenario.body.floor_timeconst)
+        held = [self.dof[j] for j in ("master_hinge", "hand_slide", "slave_hinge")]
         for _ in range(int(round(settle / self.dt))):
             mujoco.mj_step(m, d)
-            d.qvel[:] = 0.0
-            for j in ("master_hinge", "hand_slide", "slave_hinge"):
-                d.qpos[self.dof[j]] = 0.0
+            d.qvel[held] = 0.0
+            d.qpos[held] = 0.0
         d.qvel[:] = 0.0
         d.time = 0.0
         mujoco.mj_forward(m, d)
-        sd = d.sensordata
         # zero of s_e and of both contact gaps: the rest pose counts as "just touching"
-        self.s_e0 = float(d.qpos[self.dof["body_slide"]])
-        self.gap0 = {k: float(sd[self.sensor[f"gap_{k}"][0]]) for k in PAIRS}
-        self.normal_last = {k: _REST_NORMAL for k in PAIRS}
+        self.s_e0 = float(d.sensor("s_e").data[0])
+        self.gap0_h = float(d.sensor("gap_h").data[0])
+        self.gap0_e = float(d.sensor("gap_e").data[0])
+        self.normal_h = self.normal_e = _REST_NORMAL
         d.warning.number[:] = 0  # the settling phase is not part of the run
         self.k = 0
-        self.t = 0.0
         mujoco.mj_step1(m, d)
         self.sense()
 
-    def _set_inertia(self, t: float) -> None:
-        p, n = self.scenario.plant, self.scenario.nominal
+    def _set_inertia(self) -> None:
+        """Armature for the current time self.t, so each hinge's inertia is exactly a(t)."""
+        self._cos_pi_t = cos_pi_t = math.cos(math.pi * self.t)
         arm = self.model.dof_armature
-        arm[self.dof["master_hinge"]] = n.a_mn * (1.0 + p.da_m * math.cos(math.pi * t)) - self.link_inertia["master_hinge"]
-        arm[self.dof["slave_hinge"]] = n.a_sn * (1.0 + p.da_s * math.cos(math.pi * t)) - self.link_inertia["slave_hinge"]
+        arm[self._dof_m] = self._a_mn * (1.0 + self._da_m * cos_pi_t) - self._link_m
+        arm[self._dof_s] = self._a_sn * (1.0 + self._da_s * cos_pi_t) - self._link_s
 
     def true_inertia(self, t: float) -> tuple[float, float]:
         """(a_m(t), a_s(t)) of Sect. 4.1 [kg m^2]."""
-        p, n = self.scenario.plant, self.scenario.nominal
-        return n.a_mn * (1.0 + p.da_m * math.cos(math.pi * t)), n.a_sn * (1.0 + p.da_s * math.cos(math.pi * t))
+        c = math.cos(math.pi * t)
+        return self._a_mn * (1.0 + self._da_m * c), self._a_sn * (1.0 + self._da_s * c)
+
+    def _cache(self) -> None:
+        """Copy the parameters the hot path reads into plain attributes (and check the sensor layout)."""
+        sc, m = self.scenario, self.model
+        names = [m.sensor(i).name for i in range(m.nsensor)]
+        if names != list(SENSORS):
+            raise ValueError(f"MJCF sensors are {names}: teleop_mj.plant reads them in the order {list(SENSORS)}")
+        if [int(m.sensor_dim[i]) for i in range(m.nsensor)] != [1] * 8 + [1, 3, 6] * 2:
+            raise ValueError("MJCF sensor dimensions differ from joint sensors (1) and distance/normal/fromto (1/3/6)")
+        self._dof_m, self._dof_s = self.dof["master_hinge"], self.dof["slave_hinge"]
+        self._link_m, self._link_s = self.link_inertia["master_hinge"], self.link_inertia["slave_hinge"]
+        p, n = sc.plant, sc.nominal
+        self._a_mn, self._a_sn, self._da_m, self._da_s = n.a_mn, n.a_sn, p.da_m, p.da_s
 
     # ------------------------------------------------------------------ per step
     def sense(self) -> None:
@@ -127,12 +143,10 @@ class LiftPlant:
         Sets attributes: q_m, dq_m, q_s, dq_s, s_h, ds_h, s_e, ds_e, s_h_ref, f_h, f_e,
         contact_h, contact_e, and the joint forces ``qfrc`` to apply.
         """
-        sd = self.data.sensordata.tolist()
-        S = self.sensor
-        q_m, dq_m = sd[S["q_m"][0]], sd[S["dq_m"][0]]
-        q_s, dq_s = sd[S["q_s"][0]], sd[S["dq_s"][0]]
-        s_h, ds_h = sd[S["s_h"][0]], sd[S["ds_h"][0]]
-        s_e, ds_e = sd[S["s_e"][0]] - self.s_e0, sd[S["ds_e"][0]]
+        (q_m, dq_m, q_s, dq_s, s_h, ds_h, s_e, ds_e,
+         gap_h, nhx, nhy, nhz, h1x, h1y, h1z, h2x, h2y, h2z,
+         gap_e, nex, ney, nez, e1x, e1y, e1z, e2x, e2y, e2z) = self.data.sensordata.tolist()
+        s_e -= self.s_e0
         c = self.scenario.contact
         if self.ideal:
             f_h, gen_m, gen_h, self.contact_h = _ideal_pair(s_h - self.l_m * q_m, ds_h - self.l_m * dq_m,
@@ -140,69 +154,35 @@ class LiftPlant:
             f_e, gen_s, gen_e, self.contact_e = _ideal_pair(self.l_s * q_s - s_e, self.l_s * dq_s - ds_e,
                                                             c.K_e, c.D_e, self.l_s, 1.0)
         else:
-            # hand pad (geom1) pushes the master tip (geom2) along the pad's normal
-            P_h, gen_m, gen_h, self.contact_h = self._geometric_pair(sd, "h", "master_hinge", dq_m, ds_h, c.K_h, c.D_h)
-            # slave tip (geom1) pushes the body's underside (geom2)
-            P_e, gen_s, gen_e, self.contact_e = self._geometric_pair(sd, "e", "slave_hinge", dq_s, ds_e, c.K_e, c.D_e)
+            # hand pad (geom1) pushes the master tip (geom2); slave tip (geom1) pushes the body (geom2)
+            self.normal_h = n_h = _normal(gap_h, nhx, nhy, nhz, self.normal_h)
+            self.normal_e = n_e = _normal(gap_e, nex, ney, nez, self.normal_e)
+            P_h, gen_m, gen_h, self.contact_h = _geometric_pair(
+                self.gap0_h - gap_h, n_h, 0.5 * (h1x + h2x), 0.5 * (h1y + h2y), 0.5 * (h1z + h2z),
+                self.pivot_m, dq_m, ds_h, c.K_h, c.D_h, 1.0)
+            P_e, gen_s, gen_e, self.contact_e = _geometric_pair(
+                self.gap0_e - gap_e, n_e, 0.5 * (e1x + e2x), 0.5 * (e1y + e2y), 0.5 * (e1z + e2z),
+                self.pivot_s, dq_s, ds_e, c.K_e, c.D_e, -1.0)
             f_h, f_e = -P_h, P_e
 
         t = self.t
         p, n, op = self.scenario.plant, self.scenario.nominal, self.scenario.operator
-        tau_ext = p.tau_ext * math.sin(2.0 * math.pi * t)
-        b_m = (n.b_mn_q * q_m + n.b_mn_dq * dq_m) * (1.0 + p.db_m * math.sin(math.pi * t))
+        sin_pi_t = math.sin(math.pi * t)
+        cos_2pi_t = 2.0 * self._cos_pi_t * self._cos_pi_t - 1.0
+        tau_ext = p.tau_ext * 2.0 * sin_pi_t * self._cos_pi_t  # sin(2 pi t)
+        b_m = (n.b_mn_q * q_m + n.b_mn_dq * dq_m) * (1.0 + p.db_m * sin_pi_t)
         g_m = n.g_mn * (1.0 + p.dg_m * math.sin(q_m))
-        b_s = (n.b_sn_q * q_s + n.b_sn_dq * dq_s) * (1.0 + p.db_s * math.cos(2.0 * math.pi * t))
+        b_s = (n.b_sn_q * q_s + n.b_sn_dq * dq_s) * (1.0 + p.db_s * cos_2pi_t)
         g_s = n.g_sn * (1.0 + p.dg_s * math.sin(q_s))
-        qfrc = [0.0] * 4
-        qfrc[self.dof["master_hinge"]] = gen_m - b_m - g_m - tau_ext
-        qfrc[self.dof["slave_hinge"]] = gen_s - b_s - g_s - tau_ext
-        qfrc[self.dof["hand_slide"]] = gen_h + muscle_force(op, t, s_h, ds_h, f_h)
-        qfrc[self.dof["body_slide"]] = gen_e
-        self.qfrc = qfrc
+        # operator, eq. (4): the muscles add (lambda_h - 1) f_h to the impedance; the contact adds f_h
+        s_r, ds_r, dds_r = desired_path(op, t)
+        muscle = op.M_h * dds_r + op.k_h * (ds_r - ds_h) + op.b_h * (s_r - s_h) + (op.lambda_h - 1.0) * f_h
+        # joint order of JOINTS: master_hinge, hand_slide, slave_hinge, body_slide
+        self.qfrc = (gen_m - b_m - g_m - tau_ext, gen_h + muscle, gen_s - b_s - g_s - tau_ext, gen_e)
         self.q_m, self.dq_m, self.q_s, self.dq_s = q_m, dq_m, q_s, dq_s
         self.s_h, self.ds_h, self.s_e, self.ds_e = s_h, ds_h, s_e, ds_e
         self.f_h, self.f_e = f_h, f_e
-        self.s_h_ref = desired_path(op, t)[0]
-
-    def _geometric_pair(self, sd, key, hinge, dq, ds_slide, K, D):
-        """Eqs. (2)-(3) between geom1 (on the lever for "e", on the hand for "h") and geom2.
-
-        Returns (P, generalized force on the hinge, on the slide, in contact); P >= 0 is the push.
-        """
-        S = self.sensor
-        gap = sd[S[f"gap_{key}"][0]]
-        a = S[f"normal_{key}"][0]
-        nx, ny, nz = sd[a], sd[a + 1], sd[a + 2]
-        if nx == 0.0 and ny == 0.0 and nz == 0.0:
-            nx, ny, nz = self.normal_last[key]
-        elif gap < 0.0:  # MuJoCo's normal points from geom1's nearest point to geom2's: flips on penetration
-            nx, ny, nz = -nx, -ny, -nz
-        self.normal_last[key] = (nx, ny, nz)
-        delta = self.gap0[key] - gap  # penetration, > 0 in contact ("s_h > s_m", "s_s > s_e")
-        if delta <= 0.0:
-            return 0.0, 0.0, 0.0, False
-        a = S[f"fromto_{key}"][0]
-        cx, cy, cz = 0.5 * (sd[a] + sd[a + 3]), 0.5 * (sd[a + 1] + sd[a + 4]), 0.5 * (sd[a + 2] + sd[a + 5])
-        px, py, pz = self.pivot[hinge]
-        ax, ay, az = self.axis[hinge]
-        rx, ry, rz = cx - px, cy - py, cz - pz
-        # lever point velocity w x r, w = dq * axis; the slide moves along +z
-        vx, vy, vz = dq * (ay * rz - az * ry), dq * (az * rx - ax * rz), dq * (ax * ry - ay * rx)
-        lever_is_geom1 = key == "e"
-        # rate of separation of geom2 from geom1 along n
-        if lever_is_geom1:
-            v_sep = ds_slide * nz - (vx * nx + vy * ny + vz * nz)
-        else:
-            v_sep = (vx * nx + vy * ny + vz * nz) - ds_slide * nz
-        P = K * delta - D * v_sep
-        if P <= 0.0:  # a contact cannot pull
-            return 0.0, 0.0, 0.0, True
-        # force on geom2 is +P n, on geom1 -P n; generalized force = axis . (r x F) on the hinge
-        sign_lever = -1.0 if lever_is_geom1 else 1.0
-        Fx, Fy, Fz = sign_lever * P * nx, sign_lever * P * ny, sign_lever * P * nz
-        gen_hinge = ax * (ry * Fz - rz * Fy) + ay * (rz * Fx - rx * Fz) + az * (rx * Fy - ry * Fx)
-        gen_slide = -sign_lever * P * nz
-        return P, gen_hinge, gen_slide, True
+        self.s_h_ref = s_r
 
     def advance(self, tau_m: float, tau_s: float) -> None:
         """Apply the motor torques and the forces of ``sense``; integrate to the next state; sense it."""
@@ -212,13 +192,49 @@ class LiftPlant:
         mujoco.mj_step2(m, d)
         self.k += 1
         self.t = self.k * self.dt
-        self._set_inertia(self.t)
+        self._set_inertia()
         mujoco.mj_step1(m, d)
         self.sense()
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised since reset, by name."""
         return {mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(self.data.warning.number) if n}
+
+
+def _normal(gap: float, nx: float, ny: float, nz: float, last: tuple) -> tuple[float, float, float]:
+    """Unit normal from geom1 to geom2 while separated (MuJoCo's normal sensor flips on penetration)."""
+    if nx == 0.0 and ny == 0.0 and nz == 0.0:  # exactly touching: MuJoCo has no normal
+        return last
+    if gap < 0.0:
+        return -nx, -ny, -nz
+    return nx, ny, nz
+
+
+def _geometric_pair(delta, n, cx, cy, cz, pivot_axis, dq, ds, K, D, lever_side):
+    """Eqs. (2)-(3) between geom1 and geom2 of a pair from MuJoCo's geometry.
+
+    delta: penetration (> 0 in contact, i.e. s_h > s_m or s_s > s_e); n: unit normal geom1 -> geom2;
+    (cx, cy, cz): contact point (midpoint of the nearest points); pivot_axis: the lever's world-fixed
+    hinge (px, py, pz, ax, ay, az); dq: hinge rate; ds: rate of the vertical slide on the other side.
+    lever_side = +1 when the lever carries geom2 (hand pair), -1 when it carries geom1 (body pair).
+    Returns (P >= 0 the push, generalized force on the hinge, on the slide, in contact).
+    """
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0, False
+    nx, ny, nz = n
+    px, py, pz, ax, ay, az = pivot_axis
+    rx, ry, rz = cx - px, cy - py, cz - pz
+    # velocity of the lever's material point at the contact: w x r, w = dq * axis
+    v_lever = dq * ((ay * rz - az * ry) * nx + (az * rx - ax * rz) * ny + (ax * ry - ay * rx) * nz)
+    # rate at which geom2 separates from geom1 along n
+    v_sep = lever_side * (v_lever - ds * nz)
+    P = K * delta - D * v_sep
+    if P <= 0.0:  # a contact cannot pull
+        return 0.0, 0.0, 0.0, True
+    # +P n on geom2, -P n on geom1; on the hinge: axis . (r x F)
+    Fx, Fy, Fz = lever_side * P * nx, lever_side * P * ny, lever_side * P * nz
+    gen_hinge = ax * (ry * Fz - rz * Fy) + ay * (rz * Fx - rx * Fz) + az * (rx * Fy - ry * Fx)
+    return P, gen_hinge, -lever_side * P * nz, True
 
 
 def _ideal_pair(delta: float, ddelta: float, K: float, D: float, l: float, side: float):

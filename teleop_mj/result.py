@@ -31,6 +31,8 @@ SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_
            "tau_m", "tau_s", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h", "contact_e", "saturated",
            "q_m", "dq_m", "q_s", "dq_s", "ds_e")
 
+FLAGS = ("contact_h", "contact_e", "saturated")
+
 
 @dataclass
 class Result:
@@ -62,7 +64,8 @@ class Result:
                    wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, warnings=plant.warnings())
 
     def save_npz(self, path: Path) -> None:
-        np.savez(path, **{k: self.signals[k] for k in SIGNALS})
+        """timeseries.npz: float64 signals, with contact_h, contact_e, saturated as 0/1 uint8."""
+        np.savez(path, **{k: (self.signals[k].astype(np.uint8) if k in FLAGS else self.signals[k]) for k in SIGNALS})
 
     def replace(self, **kw) -> "Result":
         return dataclasses.replace(self, **kw)

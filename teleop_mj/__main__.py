@@ -1,0 +1,5 @@
+import sys
+
+from teleop_mj.cli import main
+
+sys.exit(main())

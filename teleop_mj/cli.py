@@ -1,0 +1,165 @@
+"""Command line: `teleop-mj run | compare | scenarios` (also `python -m teleop_mj`).
+
+Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
+existing non-empty --out without --force), reported in one line without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from teleop_mj import runner, scenario as scenario_mod
+from teleop_mj.controller import METHODS
+from teleop_mj.output import check_out
+
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+class BadInput(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise BadInput(f"{message} (see `teleop-mj {self.prog.split()[-1]} --help`)"
+                       if " " in self.prog else f"{message} (see `teleop-mj --help`)")
+
+
+def _positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} {text!r}: must be a number") from None
+        if not v > 0 or v == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} {text!r}: must be a positive finite number")
+        return v
+    return parse
+
+
+def _scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="lift", metavar="NAME|FILE",
+                   help=f"preset ({', '.join(scenario_mod.PRESETS)}) or a .toml file (default: lift)")
+    p.add_argument("--duration", type=_positive_float("--duration"), metavar="S", help="simulated time [s] (default 10)")
+    p.add_argument("--dt", type=_positive_float("--dt"), metavar="S", help="physics step [s] (default 1e-4)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. --set teleop.beta=0.05 (repeatable; see `teleop-mj scenarios`)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random generator (sensor noise)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<scenario>-<controller>-<time>/)")
+    p.add_argument("--force", action="store_true", help="replace a non-empty --out folder")
+    p.add_argument("--no-video", action="store_true", help="do not render video.mp4")
+    p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="do not draw figures/")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary table")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="teleop-mj", description="MuJoCo bilateral teleoperation lift robot: ENDOB + continuous TSM")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="simulate one scenario with one controller")
+    _scenario_options(run)
+    run.add_argument("--controller", default="endob", choices=list(METHODS), help="bilateral controller (default endob)")
+    cmp_ = sub.add_parser("compare", help="run several controllers on one scenario and tabulate their metrics")
+    _scenario_options(cmp_)
+    cmp_.add_argument("--controllers", default=",".join(METHODS), metavar="A,B,...",
+                      help=f"comma-separated controllers (default {','.join(METHODS)})")
+    sub.add_parser("scenarios", help="list the presets and every settable key with unit and default")
+    return parser
+
+
+def resolve_scenario(args) -> scenario_mod.Scenario:
+    sc = scenario_mod.load(args.scenario)
+    overrides: dict = scenario_mod.parse_set(args.set)
+    if args.duration is not None:
+        overrides["sim.duration"] = args.duration
+    if args.dt is not None:
+        overrides["sim.dt"] = args.dt
+    return sc.replace(overrides)
+
+
+class Progress:
+    """A bar on stderr, only for a terminal."""
+
+    def __init__(self, label: str):
+        self.label = label
+        self.t0 = time.perf_counter()
+
+    def __call__(self, frac: float) -> None:
+        width = 30
+        done = int(frac * width)
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed * (1 - frac) / frac if frac > 0 else 0.0
+        sys.stderr.write(f"\r{self.label} [{'#' * done}{'.' * (width - done)}] {frac * 100:5.1f}%  eta {eta:4.1f} s")
+        if frac >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _default_out(scenario_name: str, what: str) -> Path:
+    return Path("runs") / f"{scenario_name}-{what}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def _print_summary(summaries: dict[str, dict], out: Path) -> None:
+    print(runner.table(summaries))
+    print(f"results: {out}")
+
+
+def cmd_run(args, argv) -> int:
+    sc = resolve_scenario(args)
+    out = args.out or _default_out(sc.name, args.controller)
+    check_out(out, force=args.force)
+    show = not args.quiet and runner.stderr_is_tty() and sc.sim.duration >= 2.0
+    progress = Progress(f"{sc.name}/{args.controller}") if show else None
+    summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
+                         command=runner.command_line(argv), progress=progress)
+    if not args.quiet:
+        _print_summary({args.controller: summary}, out)
+    return EXIT_OK
+
+
+def cmd_compare(args, argv) -> int:
+    sc = resolve_scenario(args)
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in METHODS]
+    if bad or not controllers:
+        raise ValueError(f"--controllers {args.controllers!r}: each must be one of {', '.join(METHODS)}")
+    if len(set(controllers)) != len(controllers):
+        raise ValueError(f"--controllers {args.controllers!r}: each controller once")
+    out = args.out or _default_out(sc.name, "compare")
+    check_out(out, force=args.force)
+
+    def on_done(c, s):
+        if not args.quiet:
+            print(f"{c}: done in {s['wall_s']:.1f} s", file=sys.stderr)
+
+    summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
+                               command=runner.command_line(argv), on_done=on_done)
+    if not args.quiet:
+        _print_summary(summaries, out)
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command == "scenarios":
+            print(scenario_mod.describe())
+            return EXIT_OK
+        return {"run": cmd_run, "compare": cmd_compare}[args.command](args, argv)
+    except (BadInput, ValueError) as exc:
+        print(f"teleop-mj: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    except KeyboardInterrupt:
+        print("teleop-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Output folders: never overwrite a user's results, never leave a half-written folder looking complete.
+
+A run writes into a temporary folder beside DIR (``.DIR.partial-XXXX``) and renames it into place
+when complete; ``summary.json`` is written last. An existing non-empty DIR is an error unless
+``force``, and then it is replaced only once the new results are complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+
+class OutputError(ValueError):
+    """Bad --out: exists and is not empty, is a file, or cannot be written."""
+
+
+def check_out(out: Path, *, force: bool) -> None:
+    """Fail early (before simulating) if ``out`` cannot receive results."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} is a file: give a folder path")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise OutputError(f"--out {out} exists and is not empty: choose another folder or pass --force to replace it")
+    parent = out.parent if out.parent != Path("") else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not _writable(probe):
+        raise OutputError(f"--out {out}: cannot write in {probe}: choose a writable folder")
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
+class Staging:
+    """``with Staging(out, force=...) as tmp:`` write into tmp; on success it becomes ``out``."""
+
+    def __init__(self, out: Path, *, force: bool):
+        self.out = out
+        self.force = force
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        check_out(self.out, force=self.force)
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-", dir=self.out.parent))
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        assert self.tmp is not None
+        if exc_type is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return False
+        if self.out.exists():
+            check_out(self.out, force=self.force)  # someone filled it meanwhile
+            old = self.out.with_name(f".{self.out.name}.replaced")
+            shutil.rmtree(old, ignore_errors=True)
+            self.out.rename(old)
+            self.tmp.rename(self.out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            self.tmp.rename(self.out)
+        return False
+
+
+def _clean(obj):
+    """JSON without NaN/inf (written as null)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(_clean(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")

@@ -1,0 +1,144 @@
+"""A run and a comparison as files: timeseries.npz, summary.json, comparison.{json,md}.
+
+The simulation loop (teleop_mj.sim) knows nothing of files; this module turns its Result into
+the folder layout the README documents.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from importlib import metadata
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from teleop_mj import metrics
+from teleop_mj.output import Staging, write_json
+from teleop_mj.sim import simulate
+
+
+def versions() -> dict[str, str]:
+    try:
+        own = metadata.version("teleop_mj")
+    except metadata.PackageNotFoundError:
+        own = "unknown"
+    return {"teleop_mj": own, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+def summarize(result, *, command: str, status: str = "ok") -> dict:
+    sim = result.scenario.sim
+    return {
+        "command": command,
+        "status": status,
+        "scenario": result.scenario.name,
+        "controller": result.controller,
+        "seed": result.seed,
+        "duration_s": sim.duration,
+        "dt_s": sim.dt,
+        "control_dt_s": result.control_dt,
+        "steps": result.steps,
+        "samples": int(len(result.t)),
+        "wall_s": result.wall_s,
+        "realtime_factor": sim.duration / result.wall_s if result.wall_s > 0 else None,
+        "mujoco_warnings": result.warnings,
+        "metrics": metrics.compute(result),
+        "versions": versions(),
+        "parameters": result.scenario.to_dict(),
+    }
+
+
+def write_run(folder: Path, result, *, command: str) -> dict:
+    """Write a finished run into ``folder`` (summary.json last)."""
+    result.save_npz(folder / "timeseries.npz")
+    summary = summarize(result, command=command)
+    write_json(folder / "summary.json", summary)
+    return summary
+
+
+def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command: str,
+        progress: Callable[[float], None] | None = None) -> dict:
+    with Staging(out, force=force) as tmp:
+        result = simulate(scenario, controller, seed=seed, progress=progress)
+        return write_run(tmp, result, command=command)
+
+
+def _run_in_worker(args) -> tuple[str, dict]:
+    scenario, controller, seed, folder, command = args
+    result = simulate(scenario, controller, seed=seed)
+    return controller, write_run(Path(folder), result, command=command)
+
+
+# metrics shown in comparison.md and in the CLI's summary table, with their units
+TABLE = (
+    ("e_P_max_lifted", "m"), ("e_P_rms_lifted", "m"), ("e_F_max_lifted", "N"), ("e_F_rms_lifted", "N"),
+    ("e_P_max_after_1s", "m"), ("e_F_max_after_1s", "N"), ("d_P_est_rms_lifted", "m/s^2"),
+    ("d_F_est_rms_lifted", "N/s"), ("lift_off_s", "s"), ("touch_down_s", "s"), ("s_e_max_m", "m"),
+    ("f_e_max_N", "N"), ("tau_m_absmax", "N m"), ("tau_s_absmax", "N m"), ("tau_m_total_variation", "N m"),
+    ("tau_s_total_variation", "N m"), ("saturated_fraction", "-"),
+)
+
+
+def fmt(v) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.4g}" if v != 0 else "0"
+    return str(v)
+
+
+def table(summaries: dict[str, dict]) -> str:
+    """Markdown table: one row per metric, one column per controller."""
+    names = list(summaries)
+    lines = ["| metric | unit | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for key, unit in TABLE:
+        lines.append(f"| {key} | {unit} | " + " | ".join(fmt(summaries[n]["metrics"].get(key)) for n in names) + " |")
+    lines.append("| realtime_factor | - | " + " | ".join(fmt(summaries[n]["realtime_factor"]) for n in names) + " |")
+    return "\n".join(lines)
+
+
+def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: int, command: str,
+            on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
+    """One run per controller in out/<controller>/ (both cores), plus comparison.json and .md."""
+    with Staging(out, force=force) as tmp:
+        jobs = []
+        for c in controllers:
+            (tmp / c).mkdir()
+            jobs.append((scenario, c, seed, str(tmp / c), command))
+        summaries: dict[str, dict] = {}
+        workers = max(1, min(len(jobs), os.cpu_count() or 1))
+        if workers == 1:
+            done = map(_run_in_worker, jobs)
+            for c, s in done:
+                summaries[c] = s
+                if on_done:
+                    on_done(c, s)
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for c, s in pool.map(_run_in_worker, jobs):
+                    summaries[c] = s
+                    if on_done:
+                        on_done(c, s)
+        summaries = {c: summaries[c] for c in controllers}
+        comparison = {"command": command, "scenario": scenario.name, "seed": seed, "controllers": controllers,
+                      "metrics": {c: s["metrics"] for c, s in summaries.items()},
+                      "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
+        (tmp / "comparison.md").write_text(
+            f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n", encoding="utf-8")
+        write_json(tmp / "comparison.json", comparison)
+    return summaries
+
+
+def command_line(argv: list[str]) -> str:
+    import shlex
+
+    return "teleop-mj " + " ".join(shlex.quote(a) for a in argv) if argv else "teleop-mj"
+
+
+def stderr_is_tty() -> bool:
+    return sys.stderr.isatty()

@@ -1,0 +1,121 @@
+"""ENDOB (eqs. 19-25): gains, error dynamics (Theorem 1) and the Euler-discretised observer."""
+
+import math
+
+import numpy as np
+import pytest
+
+from teleop_mj.observer import ENDOB, binomial_gains, error_matrix
+
+DT = 1e-4
+
+
+def test_binomial_gains_values():
+    o = 7.5
+    assert binomial_gains(3, o) == pytest.approx([3 * o, 3 * o**2, o**3], rel=1e-15)
+    assert binomial_gains(1, o) == [o]
+    # the paper's Sect. 4.1 gains
+    assert binomial_gains(3, 100.0) == pytest.approx([300.0, 3e4, 1e6], rel=1e-15)
+    assert binomial_gains(3, 200.0) == pytest.approx([600.0, 1.2e5, 8e6], rel=1e-15)
+
+
+@pytest.mark.parametrize("r", range(1, 7))
+def test_error_matrix_characteristic_polynomial_is_s_plus_o_to_the_r(r):
+    """eq. (23): |sI - A_e| = s^r + l^1 s^(r-1) + ... + l^r, here (s + o)^r."""
+    o = 3.0
+    gains = binomial_gains(r, o)
+    a_e = error_matrix(gains)
+    assert a_e.shape == (r, r)
+    np.testing.assert_allclose(np.poly(a_e), [1.0, *gains], rtol=1e-6)
+    np.testing.assert_allclose(np.poly(a_e), np.poly([-o] * r), rtol=1e-6)
+
+
+def simulate(r, d_coeffs, duration=0.5, o=100.0):
+    """Plant y' = v + d(t) (forward Euler, as the observer), known v; returns t, d_hat - d, d."""
+    obs = ENDOB(binomial_gains(r, o), DT)
+    n = int(round(duration / DT))
+    t = np.arange(n) * DT
+    d = np.polyval(d_coeffs, t)
+    v = 2.0 * np.sin(7.0 * t) + 0.5
+    y, err = 0.3, np.empty(n)
+    for k in range(n):
+        err[k] = obs.estimate(y) - d[k]
+        obs.update(v[k])
+        y += DT * (v[k] + d[k])
+    return t, err, d
+
+
+@pytest.mark.parametrize("r, d_coeffs", [
+    (1, [3.0]),                      # constant
+    (2, [4.0, 1.0]),                 # ramp
+    (3, [-5.0, 4.0, 1.0]),           # parabola
+    (4, [6.0, -5.0, 4.0, 1.0]),      # cubic
+])
+def test_order_r_tracks_polynomial_of_degree_below_r_exactly(r, d_coeffs):
+    t, err, d = simulate(r, d_coeffs)
+    assert abs(err[0]) > 0.1                         # it starts wrong (z = 0) ...
+    tail = t >= 0.4                                   # ... and after ~40 time constants 1/o
+    assert np.max(np.abs(err[tail])) <= 1e-9 * np.max(np.abs(d[tail]))
+
+
+@pytest.mark.parametrize("r, d_coeffs, lag", [
+    (1, [4.0, 1.0], -4.0 / 100),                  # ramp: d_hat lags by slope / o
+    (2, [-5.0, 4.0, 1.0], 10.0 / 100**2),         # parabola: error -d'' / o^2
+    (3, [6.0, -5.0, 4.0, 1.0], -36.0 / 100**3),   # cubic: error d''' / o^3
+])
+def test_too_low_order_leaves_a_steady_lag(r, d_coeffs, lag):
+    _, err, d = simulate(r, d_coeffs)
+    assert err[-1] == pytest.approx(lag, rel=1e-3)
+    assert abs(err[-1]) > 1e3 * 1e-9 * np.max(np.abs(d))   # far above the exact-order residual
+
+
+def test_reset_makes_the_next_estimate_exactly_zero():
+    obs = ENDOB(binomial_gains(3, 100.0), DT)
+    for k in range(50):
+        obs.estimate(0.01 * k)
+        obs.update(5.0)
+    assert obs.estimate(0.5) != 0.0
+    for y in (0.0, 0.123456789, -3.7e4):
+        obs.reset(y)
+        assert obs.estimate(y) == 0.0
+        assert obs.d_hat == 0.0
+
+
+def test_update_is_euler_step_of_eq_19():
+    gains = binomial_gains(3, 50.0)
+    obs = ENDOB(gains, DT)
+    obs.z = [0.1, -2.0, 30.0]
+    y, v = 0.7, -1.3
+    eps = [z + l * y for z, l in zip(obs.z, gains)]
+    assert obs.estimate(y) == pytest.approx(eps[0], rel=1e-15)
+    obs.update(v)
+    shift = [eps[1], eps[2], 0.0]
+    want = [z + DT * (s - l * (eps[0] + v)) for z, s, l in zip([0.1, -2.0, 30.0], shift, gains)]
+    np.testing.assert_allclose(obs.z, want, rtol=1e-14)
+
+
+def test_largest_stable_pole_is_accepted():
+    ENDOB(binomial_gains(1, 1.9 / DT), DT)           # o dt = 1.9 < 2: Euler still stable
+
+
+@pytest.mark.parametrize("gains, dt, match", [
+    ([], DT, "at least one gain"),
+    ([-1.0], DT, "not Hurwitz"),
+    ([1.0, -1.0], DT, "not Hurwitz"),
+    ([0.0], DT, "not Hurwitz"),                       # pole on the imaginary axis
+    ([1.0], 0.0, "dt = 0"),
+    ([1.0], -1e-4, "dt = -0.0001"),
+    ([1.0], math.nan, "dt = nan"),
+    (binomial_gains(1, 3e4), DT, "unstable"),         # o dt = 3 >= 2
+    (binomial_gains(3, 2.5e4), DT, "unstable"),
+])
+def test_bad_observer_raises(gains, dt, match):
+    with pytest.raises(ValueError, match=match):
+        ENDOB(gains, dt)
+
+
+@pytest.mark.parametrize("r, o, match", [(0, 1.0, "r = 0"), (-2, 1.0, "r = -2"),
+                                         (2, -1.0, "o = -1"), (2, 0.0, "o = 0"), (2, math.nan, "o = nan")])
+def test_bad_binomial_gains_raise(r, o, match):
+    with pytest.raises(ValueError, match=match):
+        binomial_gains(r, o)

@@ -1,0 +1,176 @@
+"""Parameters and scenarios: validation that names the key, presets, --set strings, TOML files, describe()."""
+
+import dataclasses
+import math
+import re
+
+import pytest
+
+from teleop_mj import params as P
+from teleop_mj.scenario import PRESETS, describe, load, parse_set, preset
+
+LIFT = preset("lift")
+
+BAD = [  # (overrides, key the message must name)
+    ({"tsm.gamma_p": 4}, "tsm.gamma_p"),                       # even
+    ({"tsm.gamma_p": 3, "tsm.gamma_q": 3}, "tsm.gamma_p"),     # q < p < 2q fails
+    ({"tsm.gamma_p": 7, "tsm.gamma_q": 3}, "tsm.gamma_p"),
+    ({"tsm.gamma_q": -3}, "tsm.gamma_q"),
+    ({"tsm.rho_1": 1.0}, "tsm.rho_1"),
+    ({"tsm.rho_2": 0}, "tsm.rho_2"),
+    ({"tsm.K_P": -1}, "tsm.K_P"),
+    ({"tsm.c_1": 0.0}, "tsm.c_1"),
+    ({"observer.o_P": 0}, "observer.o_P"),
+    ({"observer.r": 0}, "observer.r"),
+    ({"observer.r": 9}, "observer.r"),
+    ({"observer.r": 2.5}, "observer.r"),
+    ({"operator.M_h": 0}, "operator.M_h"),
+    ({"body.M_e": -80}, "body.M_e"),
+    ({"sim.dt": 0}, "sim.dt"),
+    ({"sim.dt": math.nan}, "sim.dt"),
+    ({"sim.dt": math.inf}, "sim.dt"),
+    ({"sim.dt": 0.01}, "sim.dt"),                              # too coarse for the contact stiffness
+    ({"sim.duration": 0}, "sim.duration"),
+    ({"teleop.alpha": 0}, "teleop.alpha"),
+    ({"teleop.tau_max": -500}, "teleop.tau_max"),
+    ({"plant.kinematics": "banana"}, "plant.kinematics"),
+    ({"plant.kinematics": 3}, "plant.kinematics"),
+    ({"plant.da_s": 1.5}, "plant.da_s"),
+    ({"sim.control_every": 1.5}, "sim.control_every"),
+    ({"sim.control_every": 0}, "sim.control_every"),
+    ({"teleop.beta": "abc"}, "teleop.beta"),
+    ({"observer.r": "three"}, "observer.r"),
+    ({"teleop.beta": True}, "teleop.beta"),
+    ({"sim.control_every": False}, "sim.control_every"),
+    ({"sensors.q_noise": -1e-3}, "sensors.q_noise"),
+]
+
+
+@pytest.mark.parametrize("overrides, key", BAD, ids=[f"{k}={list(o.values())}" for o, k in BAD])
+def test_bad_values_raise_naming_the_key(overrides, key):
+    with pytest.raises(ValueError, match=re.escape(key)):
+        LIFT.replace(overrides)
+
+
+@pytest.mark.parametrize("item, key", [
+    ("tsm.rho_1=1.0", "tsm.rho_1"),
+    ("sim.dt=nan", "sim.dt"),
+    ("sim.dt=inf", "sim.dt"),
+    ("teleop.beta=abc", "teleop.beta"),
+    ("sim.control_every=2.5", "sim.control_every"),
+    ("observer.r=0", "observer.r"),
+    ("plant.kinematics=banana", "plant.kinematics"),
+])
+def test_bad_set_strings_raise_naming_the_key(item, key):
+    with pytest.raises(ValueError, match=re.escape(key)):
+        LIFT.replace(parse_set([item]))
+
+
+def test_set_strings_are_parsed_to_the_field_types():
+    s = LIFT.replace(parse_set([" teleop.beta = 0.05", "observer.r=4", "plant.kinematics=ideal", "sim.dt=5e-5"]))
+    assert s.teleop.beta == 0.05 and s.observer.r == 4 and isinstance(s.observer.r, int)
+    assert s.plant.kinematics == "ideal" and s.sim.dt == 5e-5
+    assert LIFT.teleop.beta == 0.04 and LIFT.observer.r == 3       # the original is untouched
+
+
+def test_numbers_are_coerced_to_the_field_types():
+    s = LIFT.replace({"sim.control_every": 2.0, "teleop.alpha": 1, "tsm.gamma_p": 7, "tsm.gamma_q": 5})
+    assert s.sim.control_every == 2 and isinstance(s.sim.control_every, int)
+    assert s.teleop.alpha == 1.0 and isinstance(s.teleop.alpha, float)
+    assert s.tsm.gamma == 7 / 5
+
+
+@pytest.mark.parametrize("item", ["teleop.beta", "=0.05", "  =1"])
+def test_parse_set_needs_key_equals_value(item):
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_set([item])
+
+
+@pytest.mark.parametrize("key", ["tsm.nope", "nosection.x", "noDot", "tsm.SECTION"])
+def test_unknown_keys_raise_naming_the_key(key):
+    with pytest.raises(ValueError, match=re.escape(f"unknown key {key!r}")):
+        LIFT.replace({key: 1.0})
+
+
+def test_dataclasses_validate_directly():
+    with pytest.raises(ValueError, match="tsm.rho_1"):
+        dataclasses.replace(P.TSM(), rho_1=1.0)
+    with pytest.raises(ValueError, match="observer.o_F"):
+        P.Observer(o_F=-1.0)
+
+
+def test_presets():
+    paper = preset("paper")
+    assert LIFT.name == "lift" and paper.name == "paper"
+    assert LIFT.teleop.beta == 0.04 and paper.teleop.beta == 0.1
+    for s in (LIFT, paper):
+        assert s.teleop.alpha == 0.2 and s.teleop.tau_max == 500.0
+        t = s.tsm
+        assert (t.gamma, t.c_1, t.eta_1, t.rho_1, t.K_P) == (5 / 3, 5.0, 10.0, 0.5, 10.0)
+        assert (t.eta_2, t.rho_2, t.K_F) == (50.0, 0.5, 20.0)
+        assert (s.observer.r, s.observer.o_P, s.observer.o_F) == (3, 100.0, 200.0)
+    # the presets differ only in beta (and the name)
+    assert dataclasses.replace(paper, name="lift", teleop=LIFT.teleop) == LIFT
+    with pytest.raises(ValueError, match="'nope'.*lift, paper"):
+        preset("nope")
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+def test_load_toml_overrides_and_names_by_stem(tmp_path):
+    s = load(write(tmp_path, "stiff_paper.toml", 'preset = "paper"\n[tsm]\nK_P = 12\n[observer]\nr = 4\n'))
+    assert s.name == "stiff_paper"
+    assert s.teleop.beta == 0.1 and s.tsm.K_P == 12.0 and s.observer.r == 4
+    s = load(write(tmp_path, "beta.toml", "[teleop]\nbeta = 0.05\n"))         # default preset: lift
+    assert s.name == "beta" and s.teleop.beta == 0.05 and s.tsm.K_P == 10.0
+    assert load("paper") == preset("paper")
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("broken.toml", "[teleop\nbeta = 0.05\n", "not valid TOML"),
+    ("unknown.toml", "[tsm]\nnope = 1\n", "unknown key 'tsm.nope'"),
+    ("nosection.toml", "[gains]\nK_P = 1\n", "unknown key 'gains.K_P'"),
+    ("toplevel.toml", "beta = 0.05\n", "top-level key 'beta'"),
+    ("badword.toml", '[teleop]\nbeta = "abc"\n', "teleop.beta"),
+    ("boolean.toml", "[teleop]\nbeta = true\n", "teleop.beta"),
+    ("range.toml", "[tsm]\nrho_1 = 1.5\n", "tsm.rho_1"),
+    ("preset.toml", 'preset = "nope"\n', "unknown scenario preset 'nope'"),
+    ("presetnum.toml", "preset = 3\n", "preset must be a string"),
+])
+def test_bad_toml_raises_naming_the_file(tmp_path, name, text, match):
+    spec = write(tmp_path, name, text)
+    with pytest.raises(ValueError, match=re.escape(name)) as info:
+        load(spec)
+    assert re.search(match, str(info.value))
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: scenario._coerce parses every str value, so a TOML string "
+                   "`beta = \"0.05\"` (wrong type) is silently accepted as 0.05; only --set strings should be parsed")
+def test_toml_string_for_a_number_is_a_wrong_type(tmp_path):
+    spec = write(tmp_path, "string.toml", '[teleop]\nbeta = "0.05"\n')
+    with pytest.raises(ValueError, match=re.escape("string.toml") + ".*teleop.beta"):
+        load(spec)
+
+
+def test_load_folder_missing_file_and_unknown_name(tmp_path):
+    (tmp_path / "folder.toml").mkdir()
+    with pytest.raises(ValueError, match="folder.toml.*is a folder"):
+        load(str(tmp_path / "folder.toml"))
+    with pytest.raises(ValueError, match="cannot read scenario file .*missing.toml"):
+        load(str(tmp_path / "missing.toml"))
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        load("nope")
+
+
+def test_describe_lists_every_key_and_preset():
+    text = describe()
+    for name in PRESETS:
+        assert re.search(rf"^\s+{name}\s", text, re.M)
+    keys = [f"{section}.{f.name}" for section, cls in P.SECTIONS.items() for f in dataclasses.fields(cls)]
+    assert len(keys) > 50
+    for key in keys:
+        assert re.search(rf"^\s+{re.escape(key)}\s", text, re.M), key
