@@ -7,7 +7,7 @@
 
   The four contact geoms (master_tip, hand_pad, slave_tip, body_underside) collide with nothing in
   MuJoCo (contype = conaffinity = 0): eqs. (2)-(3) act between them, computed by teleop_mj.plant from
-  the geom-distance sensors below. The only MuJoCo contact is the body's feet on the floor.
+  the geom distance/fromto sensors below. The only MuJoCo contact is the body's feet on the floor.
 
   Lever links are near massless and gravity-compensated; teleop_mj.plant sets each hinge's armature
   every step so the joint inertia is exactly the paper's a(t).
@@ -118,12 +118,10 @@
     <jointvel name="ds_h" joint="hand_slide"/>
     <jointpos name="s_e" joint="body_slide"/>
     <jointvel name="ds_e" joint="body_slide"/>
-    <!-- contact geometry for eqs. (2)-(3): signed distance and normal, geom1 -> geom2 -->
+    <!-- contact geometry for eqs. (2)-(3): signed distance and nearest points, geom1 -> geom2 -->
     <distance name="gap_h" geom1="hand_pad" geom2="master_tip" cutoff="1"/>
-    <normal name="normal_h" geom1="hand_pad" geom2="master_tip" cutoff="1"/>
     <fromto name="fromto_h" geom1="hand_pad" geom2="master_tip" cutoff="1"/>
     <distance name="gap_e" geom1="slave_tip" geom2="body_underside" cutoff="1"/>
-    <normal name="normal_e" geom1="slave_tip" geom2="body_underside" cutoff="1"/>
     <fromto name="fromto_e" geom1="slave_tip" geom2="body_underside" cutoff="1"/>
   </sensor>
 </mujoco>

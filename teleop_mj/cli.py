@@ -72,8 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def resolve_scenario(args) -> scenario_mod.Scenario:
-    sc = scenario_mod.load(args.scenario)
-    overrides: dict = scenario_mod.parse_set(args.set)
+    sc = scenario_mod.load(args.scenario).replace(scenario_mod.parse_set(args.set), from_text=True)
+    overrides = {}
     if args.duration is not None:
         overrides["sim.duration"] = args.duration
     if args.dt is not None:

@@ -45,6 +45,7 @@ class Result:
     seed: int
     l_m: float
     l_s: float
+    s_e0: float = 0.0  # body_slide qpos at rest: MuJoCo qpos = (q_m, s_h, q_s, s_e + s_e0)
     warnings: dict[str, int] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -54,6 +55,16 @@ class Result:
     def t(self) -> np.ndarray:
         return self.signals["t"]
 
+    def qpos(self, index=slice(None)) -> np.ndarray:
+        """MuJoCo qpos (master_hinge, hand_slide, slave_hinge, body_slide) of the logged samples, (n, 4)."""
+        s = self.signals
+        return np.stack([s["q_m"][index], s["s_h"][index], s["q_s"][index], s["s_e"][index] + self.s_e0], axis=-1)
+
+    def sample_at(self, times) -> np.ndarray:
+        """Indices of the logged samples at (the latest sample not after) the given times."""
+        idx = np.searchsorted(self.t, np.asarray(times) + 1e-12, side="right") - 1
+        return np.clip(idx, 0, len(self.t) - 1)
+
     @classmethod
     def from_log(cls, rows: np.ndarray, *, scenario, controller: str, plant, wall_s: float, steps: int,
                  seed: int) -> "Result":
@@ -61,7 +72,8 @@ class Result:
         control_dt = scenario.sim.dt * scenario.sim.control_every
         sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt)
         return cls(signals=sig, scenario=scenario, controller=controller, control_dt=control_dt, steps=steps,
-                   wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, warnings=plant.warnings())
+                   wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, s_e0=plant.s_e0,
+                   warnings=plant.warnings())
 
     def save_npz(self, path: Path) -> None:
         """timeseries.npz: float64 signals, with contact_h, contact_e, saturated as 0/1 uint8."""

@@ -46,12 +46,16 @@ class Scenario:
             out[section] = dataclasses.asdict(getattr(self, section))
         return out
 
-    def replace(self, overrides: dict[str, Any]) -> "Scenario":
-        """A copy with ``{"section.key": value}`` overrides, every key and value checked."""
+    def replace(self, overrides: dict[str, Any], *, from_text: bool = False) -> "Scenario":
+        """A copy with ``{"section.key": value}`` overrides, every key and value checked.
+
+        ``from_text``: the values are command-line text (--set) and are parsed to the key's type;
+        otherwise (TOML, Python) a string for a number is a wrong type.
+        """
         by_section: dict[str, dict[str, Any]] = {}
         for key, value in overrides.items():
             section, name = split_key(key)
-            by_section.setdefault(section, {})[name] = _coerce(section, name, value)
+            by_section.setdefault(section, {})[name] = _coerce(section, name, value, from_text)
         changes = {s: dataclasses.replace(getattr(self, s), **kv) for s, kv in by_section.items()}
         return dataclasses.replace(self, **changes)
 
@@ -81,11 +85,11 @@ def split_key(key: str) -> tuple[str, str]:
     return section, name
 
 
-def _coerce(section: str, name: str, value: Any) -> Any:
-    """Check a TOML/--set value's type against the field; strings from --set are parsed."""
+def _coerce(section: str, name: str, value: Any, from_text: bool) -> Any:
+    """Check a value's type against the field; strings from --set (from_text) are parsed."""
     f = next(f for f in dataclasses.fields(P.SECTIONS[section]) if f.name == name)
     key = f"{section}.{name}"
-    if isinstance(value, str) and f.type != "str":
+    if from_text and f.type != "str":
         value = _parse_number(key, value, f.type)
     if f.type == "str":
         if not isinstance(value, str):

@@ -38,29 +38,24 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
         noise = (rng.standard_normal((n_ctrl, 6)) * [sn.q_noise, sn.dq_noise, sn.q_noise, sn.dq_noise,
                                                      sn.f_noise, sn.f_noise]).tolist()
 
-    meas = Measurement()
+    meas = Measurement() if noisy else plant.state  # noise-free: the controller reads the plant's sensors
     log = array("d")
     extend = log.extend
     tick = max(1, n_steps // 100)
     tau_m = tau_s = 0.0
+    p, c, st = plant, controller, plant.state
     wall0 = time.perf_counter()
-    c = controller
     for k in range(n_steps):
         if k % N == 0:
-            p = plant
-            meas.t = p.t
-            meas.contact_h, meas.contact_e = p.contact_h, p.contact_e
             if noisy:
                 w = noise[k // N]
-                meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = p.q_m + w[0], p.dq_m + w[1], p.q_s + w[2], p.dq_s + w[3]
-                meas.f_h, meas.f_e = p.f_h + w[4], p.f_e + w[5]
-            else:
-                meas.q_m, meas.dq_m, meas.q_s, meas.dq_s, meas.f_h, meas.f_e = p.q_m, p.dq_m, p.q_s, p.dq_s, p.f_h, p.f_e
+                meas.t, meas.contact_h, meas.contact_e = st.t, st.contact_h, st.contact_e
+                meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = st.q_m + w[0], st.dq_m + w[1], st.q_s + w[2], st.dq_s + w[3]
+                meas.f_h, meas.f_e = st.f_h + w[4], st.f_e + w[5]
             tau_m, tau_s = c.step(meas)
-            extend((p.t, p.s_h, p.s_h_ref, p.q_m, p.dq_m, p.q_s, p.dq_s, p.s_e, p.ds_e, p.f_h, p.f_e,
-                    c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat,
-                    p.contact_h, p.contact_e, c.saturated))
-        plant.advance(tau_m, tau_s)
+            extend((st.t, p.s_h, p.s_h_ref, st.q_m, st.dq_m, st.q_s, st.dq_s, p.s_e, p.ds_e, st.f_h, st.f_e,
+                    c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, st.contact_h, st.contact_e, c.saturated))
+        p.advance(tau_m, tau_s)
         if progress is not None and k % tick == 0:
             progress(k / n_steps)
     wall = time.perf_counter() - wall0

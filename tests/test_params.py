@@ -63,11 +63,12 @@ def test_bad_values_raise_naming_the_key(overrides, key):
 ])
 def test_bad_set_strings_raise_naming_the_key(item, key):
     with pytest.raises(ValueError, match=re.escape(key)):
-        LIFT.replace(parse_set([item]))
+        LIFT.replace(parse_set([item]), from_text=True)
 
 
 def test_set_strings_are_parsed_to_the_field_types():
-    s = LIFT.replace(parse_set([" teleop.beta = 0.05", "observer.r=4", "plant.kinematics=ideal", "sim.dt=5e-5"]))
+    s = LIFT.replace(parse_set([" teleop.beta = 0.05", "observer.r=4", "plant.kinematics=ideal", "sim.dt=5e-5"]),
+                     from_text=True)
     assert s.teleop.beta == 0.05 and s.observer.r == 4 and isinstance(s.observer.r, int)
     assert s.plant.kinematics == "ideal" and s.sim.dt == 5e-5
     assert LIFT.teleop.beta == 0.04 and LIFT.observer.r == 3       # the original is untouched
@@ -148,8 +149,6 @@ def test_bad_toml_raises_naming_the_file(tmp_path, name, text, match):
     assert re.search(match, str(info.value))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: scenario._coerce parses every str value, so a TOML string "
-                   "`beta = \"0.05\"` (wrong type) is silently accepted as 0.05; only --set strings should be parsed")
 def test_toml_string_for_a_number_is_a_wrong_type(tmp_path):
     spec = write(tmp_path, "string.toml", '[teleop]\nbeta = "0.05"\n')
     with pytest.raises(ValueError, match=re.escape("string.toml") + ".*teleop.beta"):

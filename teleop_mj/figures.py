@@ -1,0 +1,238 @@
+"""Paper-style figures (Figs. 4-9 of Sect. 4.2) of one run, or of several controllers overlaid.
+
+A figure is a tuple of panels and a panel a tuple of curves (a label and a function of the
+Result); :func:`_draw_panel` draws any panel for one run or for several:
+
+* one run: one colour per curve;
+* several runs: one colour per controller (the same in every figure), one line style per curve.
+
+Error panels (e_P, e_F, estimation errors) plot log |e| with a floor (FLOOR), in both modes: e_P
+spans 1e-12 m (ENDOB, converged) to mm (touch-down), and its converged sign flips every few
+steps, so a linear or symlog axis shows either nothing or a solid band. The paper's claimed
+bounds (5e-8 m, 1e-4 N) are drawn as reference lines. The lifted window (metrics.windows) is
+shaded and the turn of the desired hand path (t = 5 s) is marked.
+
+Figures are ``matplotlib.figure.Figure`` objects on an Agg canvas (no pyplot state), closed
+after saving; every PNG is SIZE * DPI pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from teleop_mj import metrics
+
+FIGURES: tuple[str, ...] = ("fig4_positions.png", "fig5_position_tracking.png", "fig6_force_tracking.png",
+                            "fig7_virtual_control.png", "fig8_torques.png", "fig9_disturbance.png")
+
+FLOOR = 1e-14      # log axes plot max(|e|, FLOOR)
+SIZE = (9.0, 6.0)  # in
+DPI = 110
+TURN_T = 5.0       # s, where the desired hand path turns
+ENVELOPE_BINS = 2000  # time bins drawn per curve (min and max of each; about two per pixel column)
+STYLE = {"font.size": 11, "axes.titlesize": 11, "axes.labelsize": 11, "xtick.labelsize": 10,
+         "ytick.labelsize": 10, "legend.fontsize": 10, "figure.titlesize": 12}
+CONTROLLER_COLOURS = {"endob": "tab:blue", "ndob": "tab:orange", "baseline": "tab:green"}
+SPARE_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+CURVE_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+LINE_STYLES = ("-", "--", ":", "-.", (0, (6, 2, 1, 2, 1, 2)))
+SHADE = dict(color="0.85", alpha=0.6, lw=0)
+TURN = dict(color="0.35", ls=":", lw=1.1)
+LIMIT = dict(color="k", ls="--", lw=1.0)
+BOUND = dict(color="tab:red", ls="-.", lw=1.0)
+
+
+@dataclass(frozen=True)
+class Curve:
+    label: str
+    value: Callable  # Result -> array, one sample per control step
+
+
+@dataclass(frozen=True)
+class Panel:
+    ylabel: str
+    curves: tuple[Curve, ...]
+    error: bool = False          # plot log |value|
+    bound: float | None = None   # the paper's claimed convergence bound (error panels)
+    limit: bool = False          # dashed lines at +-tau_max
+    twin_f_h: bool = False       # right axis = -beta * left: reads the -f_h/beta curve as f_h
+
+
+GREEK = {"tau": r"\tau"}
+
+
+def _tex(name: str) -> str:
+    """'s_h_ref' -> $s_{h}^r$, 'd_P_hat' -> $\\hat{d}_{P}$, 'tau_m' -> $\\tau_{m}$."""
+    base, _, sub = name.partition("_")
+    hat, ref = sub.endswith("_hat"), sub.endswith("_ref")
+    sub = sub.removesuffix("_hat").removesuffix("_ref")
+    sym = GREEK.get(base, base)
+    sym = r"\hat{" + sym + "}" if hat else sym
+    return f"${sym}_{{{sub}}}" + ("^r$" if ref else "$")
+
+
+def sig(name: str) -> Curve:
+    return Curve(_tex(name), lambda r: r[name])
+
+
+def est_error(name: str) -> Curve:
+    return Curve(rf"$|{_tex(name + '_hat')[1:-1]} - {_tex(name)[1:-1]}|$", lambda r: r[name + "_hat"] - r[name])
+
+
+SPECS: dict[str, tuple[str, tuple[Panel, ...]]] = {
+    "fig4_positions.png": ("Fig. 4  Positions", (
+        Panel("position [m]", tuple(sig(n) for n in ("s_h_ref", "s_h", "s_m", "s_s", "s_e"))),)),
+    "fig5_position_tracking.png": ("Fig. 5  Position tracking", (
+        Panel("(a) position [m]", (sig("s_m"), sig("s_s"),
+                                   Curve(r"$\alpha\, s_s$", lambda r: r.scenario.teleop.alpha * r["s_s"]))),
+        Panel(r"(b) $|e_P|$ [m]", (sig("e_P"),), error=True, bound=5e-8))),
+    "fig6_force_tracking.png": ("Fig. 6  Force tracking", (
+        Panel(r"(a) $f_e$ [N]", (sig("f_e"), Curve(r"$-f_h/\beta$ (right axis: $f_h$)",
+                                                   lambda r: -r["f_h"] / r.scenario.teleop.beta)), twin_f_h=True),
+        Panel(r"(b) $|e_F|$ [N]", (sig("e_F"),), error=True, bound=1e-4))),
+    "fig7_virtual_control.png": ("Fig. 7  Virtual control actions", (
+        Panel(r"(a) $u_P$ [m/s$^2$]", (sig("u_P"),)),
+        Panel(r"(b) $u_F$ [N/s]", (sig("u_F"),)))),
+    "fig8_torques.png": ("Fig. 8  Motor torques", (
+        Panel(r"(a) $\tau_m$ [N m]", (sig("tau_m"),), limit=True),
+        Panel(r"(b) $\tau_s$ [N m]", (sig("tau_s"),), limit=True))),
+    "fig9_disturbance.png": ("Fig. 9  Lumped disturbances and their estimates", (
+        Panel(r"(a) $d_P$ [m/s$^2$]", (sig("d_P"), sig("d_P_hat"))),
+        Panel(r"(b) $d_F$ [N/s]", (sig("d_F"), sig("d_F_hat"))),
+        Panel(r"(c) $|\hat{d}_P - d_P|$ [m/s$^2$]", (est_error("d_P"),), error=True),
+        Panel(r"(d) $|\hat{d}_F - d_F|$ [N/s]", (est_error("d_F"),), error=True))),
+}
+assert tuple(SPECS) == FIGURES
+
+
+def controller_colours(names) -> dict[str, str]:
+    """A fixed colour per known controller, spare colours (in order) for the others."""
+    spare = iter(SPARE_COLOURS * 8)
+    return {n: CONTROLLER_COLOURS.get(n) or next(spare) for n in names}
+
+
+def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """The contiguous True runs of mask as (t_start, t_end)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [(float(t[a]), float(t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _log_limits(values: list[np.ndarray], bound: float | None) -> tuple[float, float]:
+    """A log axis from a low quantile (not the dips of zero crossings) to above the peak."""
+    v = np.concatenate([x[np.isfinite(x) & (x > FLOOR)] for x in values] + [np.array([bound or FLOOR])])
+    lo = max(FLOOR, 10.0 ** np.floor(np.log10(np.quantile(v, 0.01))))
+    hi = 10.0 ** np.ceil(np.log10(max(v.max(), bound or 0.0) * 1.5))
+    return lo, max(hi, lo * 100)
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """Per time bin the samples at min and max of y (in time order): the same picture, few points."""
+    m = len(y) // bins
+    if m < 3:
+        return t, y
+    n = m * bins
+    rows = np.arange(bins) * m
+    blocks = np.nan_to_num(y[:n], nan=0.0).reshape(bins, m)
+    keep = np.unique(np.r_[rows + blocks.argmin(axis=1), rows + blocks.argmax(axis=1), np.arange(n, len(y))])
+    return t[keep], y[keep]
+
+
+def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compare: bool) -> None:
+    """Every curve of ``panel`` for every run, the shading and marks, and a legend of the curves."""
+    first = next(iter(results.values()))
+    for a, b in _spans(first.t, metrics.windows(first)["lifted"]):
+        ax.axvspan(a, b, zorder=0, **SHADE)
+    if first.t[0] <= TURN_T <= first.t[-1]:
+        ax.axvline(TURN_T, zorder=1, **TURN)
+    drawn = []
+    widths = np.linspace(2.6, 1.0, len(results)) if compare and len(results) > 1 else [1.4]
+    for k, (name, r) in enumerate(results.items()):  # wide first, narrower on top: overlaps stay visible
+        for i, c in enumerate(panel.curves):
+            y = np.asarray(c.value(r), dtype=float)
+            y = np.maximum(np.abs(y), FLOOR) if panel.error else y
+            ax.plot(*_envelope(r.t, y), color=colours[name] if compare else CURVE_COLOURS[i % len(CURVE_COLOURS)],
+                    ls=LINE_STYLES[i % len(LINE_STYLES)], lw=widths[k], zorder=2 + k)
+            drawn.append(y)
+    if panel.limit:
+        for s in (1, -1):
+            ax.axhline(s * first.scenario.teleop.tau_max, zorder=1, **LIMIT)
+    if panel.error:
+        ax.set_yscale("log")
+        ax.set_ylim(*_log_limits(drawn, panel.bound))
+        if panel.bound:
+            ax.axhline(panel.bound, zorder=1, **BOUND)
+    if panel.twin_f_h:
+        beta = first.scenario.teleop.beta
+        ax.secondary_yaxis("right", functions=(lambda x: -beta * x, lambda y: -y / beta)).set_ylabel(r"$f_h$ [N]")
+    ax.set_ylabel(panel.ylabel)
+    ax.set_xlim(first.t[0], first.t[-1])
+    ax.grid(True, color="0.9", lw=0.6)
+    if len(panel.curves) > 1:
+        ax.legend(handles=[Line2D([], [], color="0.3" if compare else CURVE_COLOURS[i % len(CURVE_COLOURS)],
+                                  ls=LINE_STYLES[i % len(LINE_STYLES)], lw=1.5, label=c.label)
+                           for i, c in enumerate(panel.curves)], loc="best", framealpha=0.85, handlelength=2.6)
+
+
+def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare: bool) -> None:
+    """Below the panels: the controllers (compare), the shading and the reference lines."""
+    first = next(iter(results.values()))
+    h = [Line2D([], [], color=colours[n], lw=2.2, label=n) for n in results] if compare else []
+    if metrics.windows(first)["lifted"].any():
+        h.append(Patch(label="lifted window", **SHADE))
+    if first.t[0] <= TURN_T <= first.t[-1]:
+        h.append(Line2D([], [], label=f"turn of $s_h^r$ (t = {TURN_T:g} s)", **TURN))
+    if any(p.bound for p in panels):
+        h.append(Line2D([], [], label="paper's bound", **BOUND))
+    if any(p.limit for p in panels):
+        h.append(Line2D([], [], label=rf"$\pm\tau_{{max}}$ = $\pm${first.scenario.teleop.tau_max:g} N m", **LIMIT))
+    if h:
+        fig.legend(handles=h, loc="outside lower center", ncols=len(h), frameon=False, handlelength=2.4,
+                   columnspacing=1.4)
+
+
+def _write(results: dict, folder: Path, compare: bool) -> list[Path]:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    colours = controller_colours(results)
+    first = next(iter(results.values()))
+    scenarios = ", ".join(dict.fromkeys(r.scenario.name for r in results.values()))
+    who = " vs ".join(results) if compare else first.controller
+    paths = []
+    with matplotlib.rc_context(STYLE):
+        for fname, (title, panels) in SPECS.items():
+            fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
+            FigureCanvasAgg(fig)
+            ncols = 2 if len(panels) > 2 else 1
+            grid = fig.subplots(-(-len(panels) // ncols), ncols, sharex=True, squeeze=False)
+            for ax, panel in zip(grid.ravel(order="F"), panels):
+                _draw_panel(ax, panel, results, colours, compare)
+            for ax in grid[-1]:
+                ax.set_xlabel("t [s]")
+            _figure_legend(fig, panels, results, colours, compare)
+            fig.suptitle(f"{title}  -  scenario '{scenarios}', {who}")
+            path = folder / fname
+            fig.savefig(path, dpi=DPI)
+            fig.clear()
+            paths.append(path)
+    return paths
+
+
+def write_run_figures(result, folder: Path) -> list[Path]:
+    """The six figures (FIGURES) of one run into ``folder`` (created); returns their paths."""
+    return _write({result.controller: result}, folder, compare=False)
+
+
+def write_compare_figures(results: dict, folder: Path) -> list[Path]:
+    """The six figures with every run of ``results`` ({controller name: Result}) overlaid."""
+    if not results:
+        raise ValueError("write_compare_figures needs at least one result")
+    return _write(dict(results), folder, compare=True)

@@ -1,0 +1,497 @@
+"""Rerun recordings (.rrd) of runs: signals, the moving 3D rig, events and a saved layout.
+
+``write_recording(result, path)`` writes one run, ``write_compare_recording(results, path)``
+several controllers overlaid. Both use their own ``rr.RecordingStream`` (application id
+``teleop_mj``), never the global one, so several recordings in one process don't interfere.
+
+Entity layout (timeline ``sim_time``: a duration timeline, seconds since the start of the run):
+
+* ``signals/position/{s_h,s_h_ref,s_m,s_s,s_e}``, ``signals/force/{f_h,f_e}``,
+  ``signals/error/{e_P,e_F}``, ``signals/control/{u_P,u_F,tau_m,tau_s}``,
+  ``signals/disturbance/{d_P,d_P_hat,d_F,d_F_hat}``: ``rr.Scalars``, every ``stride``-th control
+  step (stride = ceil(control rate / log_hz), so at most ``log_hz``), sent column-wise; each with
+  a static ``rr.SeriesLines`` (name, colour).
+* ``scene/<geom>``: one entity per MuJoCo geom, named after it: its shape (static; boxes,
+  capsules, spheres/ellipsoids, cylinders, meshes, the plane as a thin box) in its MuJoCo colour,
+  and its pose (``rr.Transform3D`` translation + quaternion, world from geom) every
+  ``scene_hz`` (default 60 Hz) of sim time, or once as static for geoms welded to the world.
+* ``events``: ``rr.TextLog`` of lift-off / touch-down (s_e crossing 1 mm, teleop_mj.metrics),
+  contact made / lost (``contact_h``, ``contact_e``) and saturation on / off (``saturated``).
+* ``info``: a static ``rr.TextDocument`` (markdown) naming scenario, controller and seed.
+
+The compare recording holds the same ``signals/...`` and ``events`` under
+``compare/<controller>/`` for every controller, plus the 3D scene of the first controller under
+``scene/``. Both files carry a blueprint: 3D view + events on the left, one time-series view per
+group of the paper's figures on the right.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from teleop_mj import metrics
+from teleop_mj.plant import JOINTS, scene_path
+
+APPLICATION_ID = "teleop_mj"
+TIMELINE = "sim_time"
+DEFAULT_LOG_HZ = 1000.0
+DEFAULT_SCENE_HZ = 60.0
+VIEWER_PORT = 9876
+
+# signal groups -> entity paths signals/<group>/<name>
+SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
+    "position": ("s_h", "s_h_ref", "s_m", "s_s", "s_e"),
+    "force": ("f_h", "f_e"),
+    "error": ("e_P", "e_F"),
+    "control": ("u_P", "u_F", "tau_m", "tau_s"),
+    "disturbance": ("d_P", "d_P_hat", "d_F", "d_F_hat"),
+}
+SIGNAL_PATHS: dict[str, str] = {name: f"signals/{group}/{name}" for group, names in SIGNAL_GROUPS.items()
+                                for name in names}
+
+# time-series panels, grouped as in the paper's figures: (title, signals)
+PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("Positions [m]", ("s_h", "s_h_ref", "s_m", "s_s", "s_e")),
+    ("Position error e_P [m]", ("e_P",)),
+    ("Forces [N]", ("f_h", "f_e")),
+    ("Force error e_F [N]", ("e_F",)),
+    ("Virtual control u_P [m/s²]", ("u_P",)),
+    ("Virtual control u_F [N/s]", ("u_F",)),
+    ("Torques [N m]", ("tau_m", "tau_s")),
+    ("Disturbance d_P and estimate", ("d_P", "d_P_hat")),
+    ("Disturbance d_F and estimate", ("d_F", "d_F_hat")),
+)
+
+_COLORS: dict[str, tuple[int, int, int]] = {
+    "s_h": (31, 119, 180), "s_h_ref": (40, 40, 40), "s_m": (44, 160, 44), "s_s": (255, 127, 14),
+    "s_e": (214, 39, 40), "f_h": (31, 119, 180), "f_e": (255, 127, 14), "e_P": (148, 103, 189),
+    "e_F": (148, 103, 189), "u_P": (23, 190, 207), "u_F": (23, 190, 207), "tau_m": (31, 119, 180),
+    "tau_s": (255, 127, 14), "d_P": (40, 40, 40), "d_P_hat": (214, 39, 40), "d_F": (40, 40, 40),
+    "d_F_hat": (214, 39, 40),
+}
+# one hue per controller in the compare recording (signals of one panel differ in shade)
+_CONTROLLER_COLORS = ((31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14),
+                      (140, 86, 75), (227, 119, 194), (127, 127, 127))
+
+# event flags: signal -> (what it is, text when it turns on, text when it turns off, level)
+_FLAG_EVENTS = {
+    "contact_h": ("hand / master tip", "made", "lost", "INFO"),
+    "contact_e": ("slave tip / body", "made", "lost", "INFO"),
+    "saturated": ("torque saturation", "on", "off", "WARN"),
+}
+
+_PLANE_HALF = 5.0  # m, half-extent drawn for an infinite MuJoCo plane (size 0)
+_PLANE_THICK = 0.001  # m, half-thickness of the box a plane is drawn as (top face at z = 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# public API
+
+
+def write_recording(result, path: Path, *, log_hz: float = DEFAULT_LOG_HZ, spawn: bool = False,
+                    connect: str | None = None, scene_hz: float = DEFAULT_SCENE_HZ) -> dict:
+    """Write ``result`` (a teleop_mj.result.Result) to the Rerun file ``path`` (e.g. DIR/recording.rrd).
+
+    Signals are decimated to at most ``log_hz`` (> 0), the 3D rig's poses to at most ``scene_hz``.
+    ``spawn=True`` also opens a live Rerun Viewer, ``connect="rerun+http://HOST:PORT/proxy"`` also
+    streams to a running one; the file is written either way. Returns a summary dict (path,
+    bytes, wall_s, stride, samples per signal, scene frames, geoms, events, sinks).
+    """
+    stride = _stride(result.control_dt, log_hz)
+    scene_stride = _stride(result.control_dt, scene_hz, what="scene_hz")
+    path = _rrd_path(path)
+    wall0 = time.perf_counter()
+    idx = np.arange(0, len(result.t), stride)
+
+    rec = _new_stream(f"{result.scenario.name} / {result.controller}")
+    blueprint = _blueprint(_single_panels(), scene_name=f"Lift robot ({result.controller})",
+                           events=["events/**"], model=_load_model())
+    with _Sinks(rec, path, spawn=spawn, connect=connect) as sinks:
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        _log_signals(rec, result, idx, prefix="")
+        scene = _log_scene(rec, result, scene_stride)
+        events = _log_events(rec, result, "events")
+        rec.log("info", rr.TextDocument(_info_markdown(result, events), media_type="text/markdown"),
+                static=True)
+    wall = time.perf_counter() - wall0
+    return {"path": str(path), "bytes": path.stat().st_size, "wall_s": wall,
+            "sim_wall_s": result.wall_s, "wall_ratio": wall / result.wall_s if result.wall_s else None,
+            "log_hz": log_hz, "stride": stride, "signal_hz": 1.0 / (stride * result.control_dt),
+            "samples": len(idx), "signals": list(SIGNAL_PATHS.values()), **scene,
+            "events": len(events), "sinks": sinks.names}
+
+
+def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAULT_LOG_HZ,
+                            spawn: bool = False, connect: str | None = None,
+                            scene_hz: float = DEFAULT_SCENE_HZ) -> dict:
+    """One recording of several runs (``{controller: Result}``), signals under ``compare/<controller>/``.
+
+    Every signal group gets one time-series view holding all controllers; the 3D scene is the first
+    controller's (under ``scene/``); events per controller under ``compare/<controller>/events``.
+    """
+    if not results:
+        raise ValueError("write_compare_recording: no results given")
+    for r in results.values():
+        _stride(r.control_dt, log_hz)
+    path = _rrd_path(path)
+    wall0 = time.perf_counter()
+    names = {c: rr.escape_entity_path_part(str(c)) for c in results}
+    first = next(iter(results))
+    scenario = next(iter(results.values())).scenario.name
+
+    rec = _new_stream(f"{scenario} / compare {', '.join(map(str, results))}")
+    panels = _compare_panels(list(names.values()))
+    blueprint = _blueprint(panels, scene_name=f"Lift robot ({first})",
+                           events=[f"compare/{n}/events/**" for n in names.values()], model=_load_model())
+    out: dict = {"path": str(path), "log_hz": log_hz, "controllers": {}}
+    with _Sinks(rec, path, spawn=spawn, connect=connect) as sinks:
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        for k, (controller, result) in enumerate(results.items()):
+            stride = _stride(result.control_dt, log_hz)
+            idx = np.arange(0, len(result.t), stride)
+            hue = _CONTROLLER_COLORS[k % len(_CONTROLLER_COLORS)]
+            _log_signals(rec, result, idx, prefix=f"compare/{names[controller]}/", label=str(controller),
+                         hue=hue)
+            ev = _log_events(rec, result, f"compare/{names[controller]}/events", label=str(controller))
+            out["controllers"][str(controller)] = {"stride": stride, "samples": len(idx), "events": len(ev),
+                                                   "sim_wall_s": result.wall_s}
+        scene = _log_scene(rec, results[first], _stride(results[first].control_dt, scene_hz, what="scene_hz"))
+        rec.log("info", rr.TextDocument(_compare_markdown(results, first), media_type="text/markdown"),
+                static=True)
+    out.update(scene_controller=str(first), **scene, sinks=sinks.names, wall_s=time.perf_counter() - wall0,
+               bytes=path.stat().st_size)
+    return out
+
+
+def decimation_indices(t: np.ndarray, control_dt: float, log_hz: float) -> np.ndarray:
+    """Indices of the samples of ``t`` a recording keeps at ``log_hz`` (every stride-th from 0)."""
+    return np.arange(0, len(t), _stride(control_dt, log_hz))
+
+
+# ---------------------------------------------------------------------------------------------
+# streams and sinks
+
+
+def _new_stream(name: str) -> rr.RecordingStream:
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    if not rec.is_enabled():
+        raise RuntimeError("Rerun logging is disabled (environment variable RERUN=off?): no recording written")
+    return rec
+
+
+def _rrd_path(path) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        path = path / "recording.rrd"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _viewer_executable() -> str | None:
+    """The ``rerun`` viewer next to this interpreter when it is not on PATH (an un-activated venv)."""
+    if shutil.which("rerun"):
+        return None
+    for cand in (Path(sys.executable).parent / "rerun", Path(sys.executable).parent / "rerun.exe"):
+        if cand.exists():
+            return str(cand)
+    return None
+
+
+class _Sinks:
+    """File sink always, plus a spawned viewer and/or a remote one, all at once (rr set_sinks).
+
+    On exit: flush and close every sink. A live sink that cannot be reached raises ConnectionError
+    after the file has been written completely.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, path: Path, *, spawn: bool, connect: str | None):
+        self.rec, self.path, self.names = rec, path, [f"file:{path}"]
+        sinks = [rr.FileSink(str(path))]
+        urls = []
+        if spawn:
+            try:
+                rr.spawn(port=VIEWER_PORT, connect=False, recording=rec, executable_path=_viewer_executable())
+            except Exception as e:
+                raise RuntimeError(f"could not spawn a Rerun Viewer (needs the `rerun` executable of "
+                                   f"rerun-sdk and a display): {e}") from e
+            urls.append(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy")
+        if connect:
+            urls.append(connect)
+        for url in dict.fromkeys(urls):  # spawn + connect to the same viewer: one sink
+            try:
+                sinks.append(rr.GrpcSink(url))
+            except Exception as e:
+                raise ValueError(f"invalid Rerun Viewer URL {url!r} (expected rerun+http://HOST:PORT/proxy): "
+                                 f"{e}") from e
+            self.names.append(f"grpc:{url}")
+        self.live = len(sinks) > 1
+        rec.set_sinks(*sinks)
+
+    def __enter__(self) -> "_Sinks":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        error = None
+        try:
+            self.rec.flush(timeout_sec=10.0 if self.live else 1e38)
+        except Exception as e:  # a live viewer that isn't there
+            error = e
+        finally:
+            self.rec.disconnect()  # closes the file (writes its footer) and the gRPC connections
+        if error is not None and exc_type is None:
+            raise ConnectionError(f"recording saved to {self.path}, but streaming to "
+                                  f"{', '.join(self.names[1:])} failed: {error}") from error
+
+
+# ---------------------------------------------------------------------------------------------
+# signals and events
+
+
+def _stride(control_dt: float, hz: float, *, what: str = "log_hz") -> int:
+    if not (isinstance(hz, (int, float)) and math.isfinite(hz) and hz > 0):
+        raise ValueError(f"{what} must be a finite number > 0, got {hz!r}")
+    if not control_dt > 0:
+        raise ValueError(f"control_dt must be > 0, got {control_dt!r}")
+    # rate / hz, rounded so that 1e4 Hz / 1e3 Hz is 10 and not 10.000000000000002 -> 11
+    return max(1, math.ceil(round(1.0 / (control_dt * hz), 9)))
+
+
+def _time_column(t: np.ndarray) -> rr.TimeColumn:
+    # rerun converts float seconds with a truncating cast (0.0003 s -> 299999 ns): round ourselves
+    return rr.TimeColumn(TIMELINE, duration=np.rint(np.asarray(t, dtype=np.float64) * 1e9)
+                         .astype(np.int64).astype("timedelta64[ns]"))
+
+
+def _shade(hue: tuple[int, int, int], k: int, n: int) -> tuple[int, int, int]:
+    """k-th of n shades of hue, from the hue itself towards black (k = 0 is the pure hue)."""
+    f = 1.0 - 0.55 * k / max(1, n - 1)
+    return tuple(int(round(c * f)) for c in hue)
+
+
+def _log_signals(rec, result, idx: np.ndarray, *, prefix: str, label: str | None = None, hue=None) -> None:
+    times = _time_column(result.t[idx])
+    for group, names in SIGNAL_GROUPS.items():
+        for k, name in enumerate(names):
+            entity = prefix + SIGNAL_PATHS[name]
+            color = _COLORS[name] if hue is None else _shade(hue, k, len(names))
+            rec.log(entity, rr.SeriesLines(names=f"{label} {name}" if label else name, colors=[color], widths=1.5),
+                    static=True)
+            rec.send_columns(entity, indexes=[times],
+                             columns=rr.Scalars.columns(scalars=np.asarray(result[name], dtype=np.float64)[idx]),
+                             strict=True)
+
+
+def run_events(result) -> list[tuple[float, str, str]]:
+    """(sim time, text, level) of lift-off, touch-down, contact and saturation transitions, by time.
+
+    A flag already on at the first sample counts as turning on there.
+    """
+    t = result.t
+    events = []
+    for name, (what, on, off, level) in _FLAG_EVENTS.items():
+        x = np.asarray(result[name]) > 0.5
+        prev = np.concatenate([[False], x[:-1]])
+        for i in np.flatnonzero(x != prev):
+            events.append((float(t[i]), f"{name} {on if x[i] else off} ({what})", level))
+    m = metrics.compute(result)
+    if m.get("lift_off_s") is not None:
+        events.append((float(m["lift_off_s"]), "lift-off (s_e above 1 mm)", "INFO"))
+    if m.get("touch_down_s") is not None:
+        events.append((float(m["touch_down_s"]), "touch-down (s_e below 1 mm)", "INFO"))
+    events.sort(key=lambda e: e[0])
+    return events
+
+
+def _log_events(rec, result, entity: str, *, label: str | None = None) -> list[tuple[float, str, str]]:
+    events = run_events(result)
+    if events:
+        ts, texts, levels = zip(*events)
+        if label:
+            texts = [f"[{label}] {s}" for s in texts]
+        rec.send_columns(entity, indexes=[_time_column(np.array(ts))],
+                         columns=rr.TextLog.columns(text=list(texts), level=list(levels)), strict=True)
+    return events
+
+
+def _info_markdown(result, events) -> str:
+    t = result.t
+    lines = [f"# {result.scenario.name} / {result.controller}", "",
+             f"* sim time: {t[0]:.4f} to {t[-1]:.4f} s, control step {result.control_dt:g} s, seed {result.seed}",
+             f"* simulation wall time: {result.wall_s:.2f} s", "", "## Events", ""]
+    lines += [f"* {ts:.4f} s: {text}" for ts, text, _ in events] or ["* none"]
+    return "\n".join(lines)
+
+
+def _compare_markdown(results: dict, first) -> str:
+    lines = [f"# {next(iter(results.values())).scenario.name}: {', '.join(map(str, results))}", "",
+             f"3D scene: {first}", ""]
+    lines += [f"* {c}: {r.t[-1]:.4f} s sim, {r.wall_s:.2f} s wall, seed {r.seed}" for c, r in results.items()]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# 3D scene
+
+
+def _load_model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(str(scene_path()))
+
+
+def geom_name(model: mujoco.MjModel, g: int) -> str:
+    """Entity name of geom g: its MuJoCo name (escaped for entity paths), or geom_<id>."""
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+    return rr.escape_entity_path_part(name) if name else f"geom_{g}"
+
+
+def _geom_color(model: mujoco.MjModel, g: int) -> list[int]:
+    mat = model.geom_matid[g]
+    if mat >= 0:
+        rgba = np.array(model.mat_rgba[mat], dtype=np.float64)
+        if (np.asarray(model.mat_texid[mat]) >= 0).any() and np.allclose(rgba, 1.0):
+            rgba = np.array([0.78, 0.79, 0.81, 1.0])  # textured (the checker floor): its mean grey
+    else:
+        rgba = np.array(model.geom_rgba[g], dtype=np.float64)
+    return [int(round(c)) for c in np.clip(rgba, 0.0, 1.0) * 255]
+
+
+def geom_archetype(model: mujoco.MjModel, g: int):
+    """The rerun archetype drawing geom g in its own frame, or None (height fields, SDFs)."""
+    T = mujoco.mjtGeom
+    typ, size, color = model.geom_type[g], model.geom_size[g], [_geom_color(model, g)]
+    if typ == T.mjGEOM_PLANE:
+        hx, hy = (float(s) if s > 0 else _PLANE_HALF for s in size[:2])
+        return rr.Boxes3D(half_sizes=[[hx, hy, _PLANE_THICK]], centers=[[0, 0, -_PLANE_THICK]], colors=color,
+                          fill_mode="solid")
+    if typ == T.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode="solid")
+    if typ == T.mjGEOM_SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode="solid")
+    if typ == T.mjGEOM_ELLIPSOID:
+        return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode="solid")
+    if typ == T.mjGEOM_CAPSULE:  # MuJoCo: centred on the origin; rerun: from (0,0,0) to (0,0,length)
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                             colors=color, fill_mode="solid")
+    if typ == T.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color, fill_mode="solid")
+    if typ == T.mjGEOM_MESH:
+        m = model.geom_dataid[g]
+        v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
+        return rr.Mesh3D(vertex_positions=model.mesh_vert[v0:v0 + nv], triangle_indices=model.mesh_face[f0:f0 + nf],
+                         albedo_factor=color[0])
+    return None
+
+
+def mat_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w), w >= 0, of rotation matrices R (..., 3, 3) or row-major (..., 9)."""
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape[-1] == 9:
+        R = R.reshape(R.shape[:-1] + (3, 3))
+    m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    m10, m11, m12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    m20, m21, m22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    # Shepperd: 4|q_i|^2 for each component, take the largest to divide by
+    q4 = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22], -1)
+    k = np.argmax(q4, axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(q4, k[..., None], -1)[..., 0], 1e-300))
+    cand = np.stack([
+        np.stack([s / 4, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s], -1),
+        np.stack([(m01 + m10) / s, s / 4, (m12 + m21) / s, (m02 - m20) / s], -1),
+        np.stack([(m02 + m20) / s, (m12 + m21) / s, s / 4, (m10 - m01) / s], -1),
+        np.stack([(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, s / 4], -1),
+    ], -2)
+    q = np.take_along_axis(cand, k[..., None, None], -2)[..., 0, :]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:4] < 0, -q, q)
+
+
+def _log_scene(rec, result, stride: int) -> dict:
+    model = _load_model()
+    data = mujoco.MjData(model)
+    adr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
+    idx = np.arange(0, len(result.t), stride)
+    qpos = result.qpos(idx)
+
+    rec.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    mujoco.mj_kinematics(model, data)  # rest pose: poses of the static geoms
+    welded = model.body_weldid[model.geom_bodyid] == 0
+    moving, skipped = [], []
+    for g in range(model.ngeom):
+        arch = geom_archetype(model, g)
+        if arch is None:
+            skipped.append(geom_name(model, g))
+            continue
+        entity = f"scene/{geom_name(model, g)}"
+        rec.log(entity, arch, static=True)
+        if welded[g]:
+            rec.log(entity, rr.Transform3D(translation=data.geom_xpos[g].copy(),
+                                           quaternion=mat_to_quat_xyzw(data.geom_xmat[g])), static=True)
+        else:
+            moving.append(g)
+
+    pos = np.empty((len(idx), len(moving), 3))
+    mat = np.empty((len(idx), len(moving), 9))
+    for k, q in enumerate(qpos):
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        pos[k] = data.geom_xpos[moving]
+        mat[k] = data.geom_xmat[moving]
+    quat = mat_to_quat_xyzw(mat)
+    times = _time_column(result.t[idx])
+    for j, g in enumerate(moving):
+        rec.send_columns(f"scene/{geom_name(model, g)}", indexes=[times],
+                         columns=rr.Transform3D.columns(translation=pos[:, j], quaternion=quat[:, j]), strict=True)
+    return {"scene_frames": len(idx), "scene_hz": 1.0 / (stride * result.control_dt),
+            "geoms": model.ngeom - len(skipped), "moving_geoms": len(moving), "skipped_geoms": skipped}
+
+
+# ---------------------------------------------------------------------------------------------
+# blueprints
+
+
+def _single_panels() -> list[tuple[str, list[str]]]:
+    return [(title, [SIGNAL_PATHS[s] for s in sigs]) for title, sigs in PANELS]
+
+
+def _compare_panels(controllers: list[str]) -> list[tuple[str, list[str]]]:
+    return [(title, [f"compare/{c}/{SIGNAL_PATHS[s]}" for c in controllers for s in sigs]) for title, sigs in PANELS]
+
+
+def _eye(model: mujoco.MjModel | None):
+    """The 3D view's eye at the MJCF's "rig" camera (front view of the whole rig), if there is one."""
+    if model is None or mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "rig") < 0:
+        return None
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "rig")
+    pos, rot = data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3)
+    look = -rot[:, 2]  # MuJoCo cameras look along their -z
+    dist = float(np.linalg.norm(pos - model.stat.center))
+    return rrb.EyeControls3D(position=pos, look_target=pos + dist * look, eye_up=[0, 0, 1])
+
+
+def _blueprint(panels: list[tuple[str, list[str]]], *, scene_name: str, events: list[str],
+               model: mujoco.MjModel | None = None) -> rrb.Blueprint:
+    plots = [rrb.TimeSeriesView(name=title, origin="/", contents=contents) for title, contents in panels]
+    eye = _eye(model)
+    view3d = rrb.Spatial3DView(name=scene_name, origin="scene", **({"eye_controls": eye} if eye else {}))
+    left = rrb.Vertical(view3d,
+                        rrb.Tabs(rrb.TextLogView(name="Events", origin="/", contents=events),
+                                 rrb.TextDocumentView(name="Info", origin="info")),
+                        row_shares=[3, 1])
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Grid(*plots, grid_columns=3), column_shares=[2, 3]),
+        rrb.TimePanel(timeline=TIMELINE),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )

@@ -1,0 +1,145 @@
+"""The command line, in-process: exit codes, one-line messages, files written, --out never overwritten."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teleop_mj.cli import main
+from teleop_mj.result import SIGNALS
+
+SHORT = ["--duration", "0.3", "--quiet"]
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_error(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and lines[0].startswith("teleop-mj: error: ")
+    return lines[0]
+
+
+def test_run_writes_timeseries_and_summary(tmp_path, capsys):
+    out = tmp_path / "r"
+    code, stdout, _ = run_cli(capsys, "run", "--out", str(out), "--duration", "0.3", "--set", "teleop.beta=0.05")
+    assert code == 0
+    assert "| e_P_max_lifted |" in stdout and str(out) in stdout
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    ts = np.load(out / "timeseries.npz")
+    assert set(ts.files) == set(SIGNALS)
+    n = len(ts["t"])
+    assert n == 3000 and all(len(ts[k]) == n for k in ts.files)
+    assert set(np.unique(ts["contact_h"])) <= {0, 1}
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["scenario"] == "lift" and s["controller"] == "endob"
+    assert s["parameters"]["teleop"]["beta"] == 0.05 and s["steps"] == 3000 and s["dt_s"] == 1e-4
+    assert s["versions"]["mujoco"] and s["wall_s"] > 0 and s["realtime_factor"] > 0
+    assert "--set teleop.beta=0.05" in s["command"]
+    for key in ("e_P_max_after_1s", "e_P_rms_lifted", "e_F_max_lifted", "lift_off_s", "touch_down_s", "s_e_max_m",
+                "f_e_max_N", "tau_m_absmax", "tau_s_absmax", "saturated_fraction", "tau_m_total_variation",
+                "tau_s_total_variation", "d_P_est_rms_after_1s", "d_F_est_rms_after_1s"):
+        assert key in s["metrics"]
+
+
+def test_same_command_same_arrays(tmp_path, capsys):
+    for name in ("a", "b"):
+        assert main(["run", "--out", str(tmp_path / name), "--seed", "3", "--set", "sensors.f_noise=0.01", *SHORT]) == 0
+    a, b = np.load(tmp_path / "a" / "timeseries.npz"), np.load(tmp_path / "b" / "timeseries.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def test_existing_out_is_never_overwritten_without_force(tmp_path, capsys):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "mine.txt").write_text("precious")
+    code, _, err = run_cli(capsys, "run", "--out", str(out), *SHORT)
+    assert code == 2 and "exists and is not empty" in one_line_error(err) and "--force" in err
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]
+    assert main(["run", "--out", str(out), "--force", *SHORT]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folders left
+
+
+def test_an_empty_existing_out_is_fine(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main(["run", "--out", str(tmp_path / "empty"), *SHORT]) == 0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--set", "tsm.rho_1=1.5"], "tsm.rho_1 = 1.5: must be in the open interval (0, 1)"),
+    (["run", "--set", "teleop.nope=1"], "unknown key 'teleop.nope'"),
+    (["run", "--set", "teleop.beta"], "expected KEY=VALUE"),
+    (["run", "--set", "teleop.beta=abc"], "teleop.beta = 'abc': must be a number"),
+    (["run", "--controller", "pid"], "invalid choice: 'pid'"),
+    (["run", "--duration", "0"], "--duration '0': must be a positive finite number"),
+    (["run", "--dt=-1e-4"], "--dt '-1e-4': must be a positive finite number"),
+    (["run", "--dt", "nan"], "--dt 'nan': must be a positive finite number"),
+    (["run", "--scenario", "moon"], "unknown scenario 'moon'"),
+    (["run", "--scenario", "missing.toml"], "cannot read scenario file 'missing.toml'"),
+    (["run", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    (["compare", "--controllers", "endob,pid"], "--controllers 'endob,pid': each must be one of"),
+    (["walk"], "invalid choice: 'walk'"),
+    ([], "the following arguments are required"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
+    code, stdout, err = run_cli(capsys, *argv, *(["--out", str(tmp_path / "x")] if argv[:1] in (["run"], ["compare"]) else []))
+    assert code == 2
+    assert message in one_line_error(err)
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_toml_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[teleop\nbeta = 1")
+    code, _, err = run_cli(capsys, "run", "--scenario", str(bad), *SHORT)
+    assert code == 2 and "is not valid TOML" in one_line_error(err)
+
+
+def test_toml_scenario_overrides_and_is_named_after_the_file(tmp_path, capsys):
+    f = tmp_path / "heavy.toml"
+    f.write_text('preset = "paper"\n[body]\nM_e = 90.0\n')
+    out = tmp_path / "r"
+    assert main(["run", "--scenario", str(f), "--out", str(out), *SHORT]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"] == "heavy" and s["parameters"]["body"]["M_e"] == 90.0
+    assert s["parameters"]["teleop"]["beta"] == 0.1
+
+
+def test_compare_writes_one_run_per_controller_and_a_table(tmp_path, capsys):
+    out = tmp_path / "c"
+    code, stdout, _ = run_cli(capsys, "compare", "--controllers", "endob,baseline", "--duration", "0.3", "--out", str(out))
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["baseline", "comparison.json", "comparison.md", "endob"]
+    for c in ("endob", "baseline"):
+        assert (out / c / "summary.json").exists() and (out / c / "timeseries.npz").exists()
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["controllers"] == ["endob", "baseline"] and set(comp["metrics"]) == {"endob", "baseline"}
+    md = (out / "comparison.md").read_text()
+    assert "| metric | unit | endob | baseline |" in md and "| e_P_max_lifted |" in md
+    assert "| metric | unit | endob | baseline |" in stdout
+
+
+def test_scenarios_lists_presets_and_keys(capsys):
+    code, stdout, _ = run_cli(capsys, "scenarios")
+    assert code == 0
+    for needle in ("lift", "paper", "teleop.beta", "observer.o_P", "rad/s", "plant.kinematics", "geometric, ideal"):
+        assert needle in stdout
+
+
+def test_help_exits_0(capsys):
+    assert main(["run", "--help"]) == 0
+    assert "--controller" in capsys.readouterr().out
+
+
+def test_python_dash_m_entry_point(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "teleop_mj", "run", "--set", "sim.dt=x", "--out", str(tmp_path / "x")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "teleop-mj: error: sim.dt = 'x': must be a number"
