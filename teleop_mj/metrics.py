@@ -2,6 +2,8 @@
 
 Windows:
 * ``after_1s``: t >= 1 s (the paper's plots compare converged errors).
+* ``steady``: t >= 1 s leaving out |t - 5| < 0.3 s (the turn of the desired path), for the
+  "paper" scenario where the body never lifts.
 * ``lifted``: from lift-off + 0.4 s to touch-down - 0.4 s, leaving out |t - 5| < 0.3 s (the
   turn of the desired path). Lift-off and touch-down are s_e crossing 1 mm: MuJoCo's floor is
   soft, the body rises by its tiny sink depth before it truly lifts.
@@ -30,7 +32,7 @@ def _crossings(t: np.ndarray, s_e: np.ndarray) -> tuple[float | None, float | No
 def windows(result) -> dict[str, np.ndarray]:
     t = result.t
     lift_off, touch_down = _crossings(t, result["s_e"])
-    out = {"after_1s": t >= 1.0}
+    out = {"after_1s": t >= 1.0, "steady": (t >= 1.0) & (np.abs(t - 5.0) >= TURN_EXCLUSION)}
     if lift_off is not None:
         end = touch_down if touch_down is not None else t[-1] + WINDOW_MARGIN
         out["lifted"] = (t >= lift_off + WINDOW_MARGIN) & (t <= end - WINDOW_MARGIN) & (np.abs(t - 5.0) >= TURN_EXCLUSION)
