@@ -1,13 +1,17 @@
 """Command line: `teleop-mj run | compare | scenarios` (also `python -m teleop_mj`).
 
 Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
-existing non-empty --out without --force), reported in one line without a traceback.
+existing non-empty --out without --force), reported in one line without a traceback; 4 the run
+diverged; 130 / 143 interrupted by SIGINT / SIGTERM. Diverged and interrupted runs still save
+what they computed, with that status in summary.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from datetime import datetime
 from pathlib import Path
@@ -15,8 +19,10 @@ from pathlib import Path
 from teleop_mj import runner, scenario as scenario_mod
 from teleop_mj.controller import METHODS
 from teleop_mj.output import check_out
+from teleop_mj.sim import Interrupted
 
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 4
+EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
 
 
 class BadInput(Exception):
@@ -118,7 +124,7 @@ def cmd_run(args, argv) -> int:
                          command=runner.command_line(argv), progress=progress)
     if not args.quiet:
         _print_summary({args.controller: summary}, out)
-    return EXIT_OK
+    return _exit_for([summary])
 
 
 def cmd_compare(args, argv) -> int:
@@ -140,11 +146,30 @@ def cmd_compare(args, argv) -> int:
                                command=runner.command_line(argv), on_done=on_done)
     if not args.quiet:
         _print_summary(summaries, out)
-    return EXIT_OK
+    return _exit_for(list(summaries.values()))
+
+
+def _exit_for(summaries: list[dict]) -> int:
+    """Report a run that did not finish (one line on stderr) and pick the exit code."""
+    code = EXIT_OK
+    for s in summaries:
+        if s["status"] == "ok":
+            continue
+        print(f"teleop-mj: {s['controller']}: {s['message']}; partial results saved", file=sys.stderr)
+        if s["status"] == "diverged":
+            code = code or EXIT_DIVERGED
+        else:
+            code = EXIT_INTERRUPTED.get(s["stop_signal"], 130)
+    return code
+
+
+def _on_sigterm(signum, frame):
+    raise Interrupted("SIGTERM")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         args = build_parser().parse_args(argv)
         if args.command == "scenarios":
@@ -158,7 +183,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     except KeyboardInterrupt:
         print("teleop-mj: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED["SIGINT"]
+    except Interrupted as exc:
+        print(f"teleop-mj: interrupted ({exc.signal_name})", file=sys.stderr)
+        return EXIT_INTERRUPTED.get(exc.signal_name, 130)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

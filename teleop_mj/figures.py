@@ -65,6 +65,7 @@ class Panel:
     bound: float | None = None   # the paper's claimed convergence bound (error panels)
     limit: bool = False          # dashed lines at +-tau_max
     twin_f_h: bool = False       # right axis = -beta * left: reads the -f_h/beta curve as f_h
+    symlog: bool = False         # symlog axis (signals with huge spikes), linear band from the data
 
 
 GREEK = {"tau": r"\tau"}
@@ -107,7 +108,7 @@ SPECS: dict[str, tuple[str, tuple[Panel, ...]]] = {
         Panel(r"(b) $\tau_s$ [N m]", (sig("tau_s"),), limit=True))),
     "fig9_disturbance.png": ("Fig. 9  Lumped disturbances and their estimates", (
         Panel(r"(a) $d_P$ [m/s$^2$]", (sig("d_P"), sig("d_P_hat"))),
-        Panel(r"(b) $d_F$ [N/s]", (sig("d_F"), sig("d_F_hat"))),
+        Panel(r"(b) $d_F$ [N/s] (symlog)", (sig("d_F"), sig("d_F_hat")), symlog=True),
         Panel(r"(c) $|\hat{d}_P - d_P|$ [m/s$^2$]", (est_error("d_P"),), error=True),
         Panel(r"(d) $|\hat{d}_F - d_F|$ [N/s]", (est_error("d_F"),), error=True))),
 }
@@ -127,8 +128,11 @@ def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
 
 
 def _log_limits(values: list[np.ndarray], bound: float | None) -> tuple[float, float]:
-    """A log axis from a low quantile (not the dips of zero crossings) to above the peak."""
-    v = np.concatenate([x[np.isfinite(x) & (x > FLOOR)] for x in values] + [np.array([bound or FLOOR])])
+    """A log axis from a low quantile (not the dips of zero crossings) to above the peak; exact zeros
+    (at FLOOR) are left out of the quantile unless they are a large part of the curve."""
+    v = np.concatenate([x[np.isfinite(x)] for x in values] + [np.array([bound or FLOOR])])
+    if (v <= FLOOR).mean() < 0.25:
+        v = v[v > FLOOR]
     lo = max(FLOOR, 10.0 ** np.floor(np.log10(np.quantile(v, 0.01))))
     hi = 10.0 ** np.ceil(np.log10(max(v.max(), bound or 0.0) * 1.5))
     return lo, max(hi, lo * 100)
@@ -170,12 +174,16 @@ def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compar
         ax.set_ylim(*_log_limits(drawn, panel.bound))
         if panel.bound:
             ax.axhline(panel.bound, zorder=1, **BOUND)
+    if panel.symlog:  # linear up to the decade above the typical size: the spikes go logarithmic
+        v = np.abs(np.concatenate(drawn))
+        typical = np.quantile(v[np.isfinite(v)], 0.9) if np.isfinite(v).any() else 1.0
+        ax.set_yscale("symlog", linthresh=10.0 ** np.ceil(np.log10(max(typical, FLOOR))))
     if panel.twin_f_h:
         beta = first.scenario.teleop.beta
         ax.secondary_yaxis("right", functions=(lambda x: -beta * x, lambda y: -y / beta)).set_ylabel(r"$f_h$ [N]")
     ax.set_ylabel(panel.ylabel)
     ax.set_xlim(first.t[0], first.t[-1])
-    ax.grid(True, color="0.9", lw=0.6)
+    ax.grid(True, color="0.93", lw=0.6)
     if len(panel.curves) > 1:
         ax.legend(handles=[Line2D([], [], color="0.3" if compare else CURVE_COLOURS[i % len(CURVE_COLOURS)],
                                   ls=LINE_STYLES[i % len(LINE_STYLES)], lw=1.5, label=c.label)

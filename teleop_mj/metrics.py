@@ -61,7 +61,7 @@ def compute(result) -> dict:
             m[f"{sig}_rms_{wname}"] = rms
         _, m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)
         _, m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)
-    m["lifted_window_s"] = float(w["lifted"].sum() * result.control_dt)
+    m["lifted_window_s"] = float(w["lifted"].sum() * result.sample_dt)
     m["s_e_max_m"] = float(result["s_e"].max())
     m["f_e_max_N"] = float(result["f_e"].max())
     m["f_h_min_N"] = float(result["f_h"].min())

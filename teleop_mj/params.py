@@ -65,6 +65,7 @@ class Sim(Validated):
     duration: float = param(10.0, "s", "simulated time", ">0")
     dt: float = param(1e-4, "s", "MuJoCo physics step", ">0")
     control_every: int = param(1, "steps", "controller period in physics steps (torques held between)", ">=1")
+    log_every: int = param(1, "steps", "log every N-th control step (decimation for long runs)", ">=1")
 
     def _check(self) -> None:
         if self.dt > 1e-3:

@@ -38,6 +38,19 @@ JOINTS = ("master_hinge", "hand_slide", "slave_hinge", "body_slide")
 # sensors of assets/lift_robot.xml, in their order in sensordata (checked at load)
 SENSORS = ("q_m", "dq_m", "q_s", "dq_s", "s_h", "ds_h", "s_e", "ds_e", "gap_h", "fromto_h", "gap_e", "fromto_e")
 SENSOR_DIMS = (1, 1, 1, 1, 1, 1, 1, 1, 1, 6, 1, 6)
+# the rig's range: (low, high, unit, what leaving it means); a state outside it has diverged
+RANGE = {
+    "q_m": (-1.5, 1.5, "rad", "the master lever ran away (unstable control or gains)"),
+    "q_s": (-1.5, 1.5, "rad", "the slave lever ran away (unstable control or gains)"),
+    "s_h": (-1.0, 1.0, "m", "the operator's hand ran away (operator parameters)"),
+    "s_e": (-0.05, 2.0, "m", "the body left its guide rail (a huge slave force, or it fell through the floor)"),
+    "dq_m": (-1e3, 1e3, "rad/s", "the master lever spins (unstable control, or dt too coarse)"),
+    "dq_s": (-1e3, 1e3, "rad/s", "the slave lever spins (unstable control, or dt too coarse)"),
+    "f_h": (-1e6, 0.0, "N", "the hand contact force blew up (dt too coarse for K_h?)"),
+    "f_e": (0.0, 1e6, "N", "the body contact force blew up (dt too coarse for K_e?)"),
+    "tau_m": (-1e6, 1e6, "N m", "the master torque is not a number"),
+    "tau_s": (-1e6, 1e6, "N m", "the slave torque is not a number"),
+}
 # both contact pairs face +z in the rest pose (pad top face, underside plate): the normal to use
 # while the signed distance is exactly 0 and the nearest points coincide
 _REST_NORMAL = (0.0, 0.0, 1.0)

@@ -27,6 +27,9 @@ from teleop_mj.nominal import NominalModel
 LOG_COLUMNS = ("t", "s_h", "s_h_ref", "q_m", "dq_m", "q_s", "dq_s", "s_e", "ds_e", "f_h", "f_e",
                "u_P", "u_F", "tau_m", "tau_s", "d_P_hat", "d_F_hat", "contact_h", "contact_e", "saturated")
 
+# the next control step's values, appended to each logged row (forward differences under decimation)
+NEXT_COLUMNS = ("dq_m_next", "dq_s_next", "f_h_next", "f_e_next")
+
 SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_P", "e_F", "u_P", "u_F",
            "tau_m", "tau_s", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h", "contact_e", "saturated",
            "q_m", "dq_m", "q_s", "dq_s", "ds_e")
@@ -45,8 +48,16 @@ class Result:
     seed: int
     l_m: float
     l_s: float
+    status: str = "ok"  # "ok", "diverged" or "interrupted" (then the signals end where the run stopped)
+    message: str = ""
+    stop_signal: str = ""  # SIGINT or SIGTERM for an interrupted run
     s_e0: float = 0.0  # body_slide qpos at rest: MuJoCo qpos = (q_m, s_h, q_s, s_e + s_e0)
     warnings: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def sample_dt(self) -> float:
+        """Time between logged samples [s]: the control period times sim.log_every."""
+        return self.control_dt * self.scenario.sim.log_every
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -67,12 +78,19 @@ class Result:
 
     @classmethod
     def from_log(cls, rows: np.ndarray, *, scenario, controller: str, plant, wall_s: float, steps: int,
-                 seed: int) -> "Result":
-        raw = {name: rows[:, i].copy() for i, name in enumerate(LOG_COLUMNS)}
+                 seed: int, status: str = "ok", message: str = "", stop_signal: str = "") -> "Result":
+        raw = {name: rows[:, i].copy() for i, name in enumerate(LOG_COLUMNS + NEXT_COLUMNS[: rows.shape[1] - len(LOG_COLUMNS)])}
+        if rows.shape[1] == len(LOG_COLUMNS):  # rows of every control step: the next values are the next row's
+            for name in NEXT_COLUMNS:
+                x = raw[name.removesuffix("_next")]
+                raw[name] = np.append(x[1:], x[-1:])
         control_dt = scenario.sim.dt * scenario.sim.control_every
+        if rows.shape[1] not in (len(LOG_COLUMNS), len(LOG_COLUMNS) + len(NEXT_COLUMNS)):
+            raise ValueError(f"log rows have {rows.shape[1]} columns: expected LOG_COLUMNS (+ NEXT_COLUMNS)")
         sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt)
         return cls(signals=sig, scenario=scenario, controller=controller, control_dt=control_dt, steps=steps,
-                   wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, s_e0=plant.s_e0,
+                   wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, status=status, message=message,
+                   stop_signal=stop_signal, s_e0=plant.s_e0,
                    warnings=plant.warnings())
 
     def save_npz(self, path: Path) -> None:
@@ -81,16 +99,6 @@ class Result:
 
     def replace(self, **kw) -> "Result":
         return dataclasses.replace(self, **kw)
-
-
-def _forward_diff(x: np.ndarray, dt: float) -> np.ndarray:
-    d = np.empty_like(x)
-    if len(x) > 1:
-        d[:-1] = np.diff(x) / dt
-        d[-1] = d[-2]
-    else:
-        d[:] = 0.0
-    return d
 
 
 def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float) -> dict[str, np.ndarray]:
@@ -105,7 +113,9 @@ def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, cont
     s["e_F"] = raw["f_h"] + beta * raw["f_e"]
     f_1n, f_2n = md.f_n(raw["q_m"], raw["dq_m"], raw["q_s"], raw["dq_s"], raw["f_h"], raw["f_e"])
     u_P_applied, u_F_applied = md.virtual(raw["tau_m"], raw["tau_s"])
-    s["d_P"] = _forward_diff(s["de_P"], control_dt) - u_P_applied - f_1n
+    de_P_next = l_m * raw["dq_m_next"] - alpha * l_s * raw["dq_s_next"]
+    e_F_next = raw["f_h_next"] + beta * raw["f_e_next"]
+    s["d_P"] = (de_P_next - s["de_P"]) / control_dt - u_P_applied - f_1n
     both = (raw["contact_h"] > 0) & (raw["contact_e"] > 0)
-    s["d_F"] = np.where(both, _forward_diff(s["e_F"], control_dt) - u_F_applied - f_2n, 0.0)
+    s["d_F"] = np.where(both, (e_F_next - s["e_F"]) / control_dt - u_F_applied - f_2n, 0.0)
     return {k: s[k] for k in SIGNALS}

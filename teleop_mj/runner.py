@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import os
 import platform
+import shutil
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import metadata
 from pathlib import Path
 from typing import Callable
@@ -19,7 +21,7 @@ import numpy as np
 
 from teleop_mj import metrics
 from teleop_mj.output import Staging, write_json
-from teleop_mj.sim import simulate
+from teleop_mj.sim import Interrupted, simulate
 
 
 def versions() -> dict[str, str]:
@@ -31,21 +33,25 @@ def versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
-def summarize(result, *, command: str, status: str = "ok") -> dict:
+def summarize(result, *, command: str) -> dict:
     sim = result.scenario.sim
+    simulated = result.steps * sim.dt
     return {
         "command": command,
-        "status": status,
+        "status": result.status,
+        "message": result.message,
+        "stop_signal": result.stop_signal,
         "scenario": result.scenario.name,
         "controller": result.controller,
         "seed": result.seed,
         "duration_s": sim.duration,
+        "simulated_s": simulated,
         "dt_s": sim.dt,
         "control_dt_s": result.control_dt,
         "steps": result.steps,
         "samples": int(len(result.t)),
         "wall_s": result.wall_s,
-        "realtime_factor": sim.duration / result.wall_s if result.wall_s > 0 else None,
+        "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "mujoco_warnings": result.warnings,
         "metrics": metrics.compute(result),
         "versions": versions(),
@@ -66,6 +72,16 @@ def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command
     with Staging(out, force=force) as tmp:
         result = simulate(scenario, controller, seed=seed, progress=progress)
         return write_run(tmp, result, command=command)
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: workers ignore it and stop when the parent sends SIGTERM
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_interrupted)
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signal.Signals(signum).name)
 
 
 def _run_in_worker(args) -> tuple[str, dict]:
@@ -111,26 +127,44 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
             (tmp / c).mkdir()
             jobs.append((scenario, c, seed, str(tmp / c), command))
         summaries: dict[str, dict] = {}
+        stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
-        if workers == 1:
-            done = map(_run_in_worker, jobs)
-            for c, s in done:
-                summaries[c] = s
-                if on_done:
-                    on_done(c, s)
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                for c, s in pool.map(_run_in_worker, jobs):
-                    summaries[c] = s
-                    if on_done:
-                        on_done(c, s)
-        summaries = {c: summaries[c] for c in controllers}
+        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+            pending = {pool.submit(_run_in_worker, job) for job in jobs}
+            while pending:
+                try:
+                    for fut in as_completed(pending):
+                        pending.discard(fut)
+                        if fut.cancelled():
+                            continue
+                        try:
+                            c, s = fut.result()
+                        except Interrupted:  # stopped before its run could save anything
+                            continue
+                        summaries[c] = s
+                        if on_done:
+                            on_done(c, s)
+                except (KeyboardInterrupt, Interrupted) as exc:
+                    # stop cleanly: runs not started are dropped, running ones save what they computed
+                    stopped = exc
+                    for fut in pending:
+                        fut.cancel()
+                    for proc in list(getattr(pool, "_processes", {}).values()):
+                        if proc.is_alive():
+                            os.kill(proc.pid, signal.SIGTERM)
+        for c in controllers:
+            if c not in summaries:
+                shutil.rmtree(tmp / c, ignore_errors=True)
+        summaries = {c: summaries[c] for c in controllers if c in summaries}
         comparison = {"command": command, "scenario": scenario.name, "seed": seed, "controllers": controllers,
+                      "status": {c: s["status"] for c, s in summaries.items()},
                       "metrics": {c: s["metrics"] for c, s in summaries.items()},
                       "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
         (tmp / "comparison.md").write_text(
             f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n", encoding="utf-8")
         write_json(tmp / "comparison.json", comparison)
+    if stopped is not None:
+        raise stopped
     return summaries
 
 

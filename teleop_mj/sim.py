@@ -1,8 +1,14 @@
 """The simulation loop: plant and controller, one control step at a time, into a Result.
 
 Per physics step: the plant senses state k; every ``control_every`` steps the controller reads a
-Measurement (with the scenario's sensor noise, from the run's seed) and sets the torques, and one
-row is logged; the plant integrates to k + 1 with the torques held.
+Measurement (with the scenario's sensor noise, from the run's seed) and sets the torques, and every
+``log_every``-th control step one row is logged; the plant integrates to k + 1 with the torques
+held. A logged row also takes the next control step's velocities and forces, so the true lumped
+disturbances (forward differences over one control step) are exact under decimation too.
+
+The run stops early, keeping what it computed, when the state leaves the rig's range or turns
+non-finite, when MuJoCo warns (status "diverged"), or on KeyboardInterrupt / ``Interrupted``
+(status "interrupted").
 """
 
 from __future__ import annotations
@@ -13,54 +19,111 @@ from typing import Callable
 
 import numpy as np
 
-from teleop_mj.controller import Controller, Measurement
-from teleop_mj.plant import LiftPlant
-from teleop_mj.result import LOG_COLUMNS, Result
+from teleop_mj.controller import Controller, Measurement, make_controller
+from teleop_mj.plant import RANGE, LiftPlant
+from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
+
+NOISE_BLOCK = 4096  # control steps of sensor noise drawn at a time (memory stays flat on long runs)
+WARNING_CHECK = 100  # physics steps between looks at MuJoCo's warning counters
+
+
+class Interrupted(Exception):
+    """Raised (e.g. by a SIGTERM handler) to stop a run cleanly."""
+
+    def __init__(self, signal_name: str = "SIGINT"):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+class Diverged(Exception):
+    def __init__(self, t: float, signal: str, value: float, cause: str):
+        super().__init__(f"diverged at t = {t:.4f} s: {signal} = {value:.6g} {cause}")
+        self.t, self.signal, self.value = t, signal, value
+
+
+def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float) -> None:
+    """Raise Diverged naming the first signal that is non-finite or outside the rig's range."""
+    for name, value in (("q_m", st.q_m), ("q_s", st.q_s), ("s_h", plant.s_h), ("s_e", plant.s_e),
+                        ("dq_m", st.dq_m), ("dq_s", st.dq_s), ("f_h", st.f_h), ("f_e", st.f_e),
+                        ("tau_m", tau_m), ("tau_s", tau_s)):
+        lo, hi, unit, cause = RANGE[name]
+        if not lo <= value <= hi:
+            if value != value or value in (float("inf"), float("-inf")):
+                cause = ("is not finite: a numerical blow-up; the step is likely too coarse for the contact"
+                         " stiffness (try a smaller --dt) or the gains are unstable")
+            else:
+                cause = f"{unit} is outside the rig's range [{lo:g}, {hi:g}]: {cause}"
+            raise Diverged(st.t, name, value, cause)
 
 
 def simulate(scenario, controller: Controller | str, *, seed: int = 0,
              progress: Callable[[float], None] | None = None, plant: LiftPlant | None = None) -> Result:
     """Run ``scenario`` for scenario.sim.duration with ``controller`` (an object or a method name)."""
-    from teleop_mj.controller import make_controller
-
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
-    N = sim.control_every
+    N, L = sim.control_every, sim.log_every
     if isinstance(controller, str):
         controller = make_controller(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt)
     controller.reset()
     rng = np.random.default_rng(seed)
     sn = scenario.sensors
-    noisy = sn.q_noise > 0 or sn.dq_noise > 0 or sn.f_noise > 0
-    if noisy:
-        n_ctrl = (n_steps + N - 1) // N
-        noise = (rng.standard_normal((n_ctrl, 6)) * [sn.q_noise, sn.dq_noise, sn.q_noise, sn.dq_noise,
-                                                     sn.f_noise, sn.f_noise]).tolist()
-
+    sigma = [sn.q_noise, sn.dq_noise, sn.q_noise, sn.dq_noise, sn.f_noise, sn.f_noise]
+    noisy = any(sigma)
     meas = Measurement() if noisy else plant.state  # noise-free: the controller reads the plant's sensors
+
     log = array("d")
     extend = log.extend
-    tick = max(1, n_steps // 100)
+    tick = max(1, n_steps // 200)
     tau_m = tau_s = 0.0
     p, c, st = plant, controller, plant.state
+    warn = p.data.warning
+    status, message, stop_signal = "ok", "", ""
+    width = len(LOG_COLUMNS) + len(NEXT_COLUMNS)  # a row: LOG_COLUMNS, then the next control step's
+    k = j = 0
     wall0 = time.perf_counter()
-    for k in range(n_steps):
-        if k % N == 0:
-            if noisy:
-                w = noise[k // N]
-                meas.t, meas.contact_h, meas.contact_e = st.t, st.contact_h, st.contact_e
-                meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = st.q_m + w[0], st.dq_m + w[1], st.q_s + w[2], st.dq_s + w[3]
-                meas.f_h, meas.f_e = st.f_h + w[4], st.f_e + w[5]
-            tau_m, tau_s = c.step(meas)
-            extend((st.t, p.s_h, p.s_h_ref, st.q_m, st.dq_m, st.q_s, st.dq_s, p.s_e, p.ds_e, st.f_h, st.f_e,
-                    c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, st.contact_h, st.contact_e, c.saturated))
-        p.advance(tau_m, tau_s)
-        if progress is not None and k % tick == 0:
-            progress(k / n_steps)
+    try:
+        for k in range(n_steps):
+            if k % N == 0:
+                j = k // N
+                if len(log) % width:  # close the row logged at the previous control step
+                    extend((st.dq_m, st.dq_s, st.f_h, st.f_e))
+                if noisy:
+                    if j % NOISE_BLOCK == 0:
+                        noise = (rng.standard_normal((NOISE_BLOCK, 6)) * sigma).tolist()
+                    w = noise[j % NOISE_BLOCK]
+                    meas.t, meas.contact_h, meas.contact_e = st.t, st.contact_h, st.contact_e
+                    meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = st.q_m + w[0], st.dq_m + w[1], st.q_s + w[2], st.dq_s + w[3]
+                    meas.f_h, meas.f_e = st.f_h + w[4], st.f_e + w[5]
+                tau_m, tau_s = c.step(meas)
+                # one chained comparison catches NaN (every comparison with NaN is False) and runaways
+                if not (-1.5 < st.q_m < 1.5 and -1.5 < st.q_s < 1.5 and -1.0 < p.s_h < 1.0
+                        and -0.05 < p.s_e < 2.0 and -1e6 < st.f_h <= 0.0 <= st.f_e < 1e6
+                        and -1e6 < tau_m < 1e6 and -1e6 < tau_s < 1e6 and -1e3 < st.dq_m < 1e3
+                        and -1e3 < st.dq_s < 1e3):
+                    _check_state(st, p, tau_m, tau_s)
+                if j % L == 0:
+                    extend((st.t, p.s_h, p.s_h_ref, st.q_m, st.dq_m, st.q_s, st.dq_s, p.s_e, p.ds_e, st.f_h, st.f_e,
+                            c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, st.contact_h, st.contact_e,
+                            c.saturated))
+            p.advance(tau_m, tau_s)
+            if k % WARNING_CHECK == 0:
+                if warn.number.any():
+                    name, count = next(iter(p.warnings().items()))
+                    raise Diverged(p.t, f"MuJoCo warning {name}", count,
+                                   "(MuJoCo reset or clamped its state: the simulation blew up; try a smaller --dt)")
+                if progress is not None and k % tick == 0:
+                    progress(k / n_steps)
+    except Diverged as exc:
+        status, message = "diverged", str(exc)
+    except (KeyboardInterrupt, Interrupted) as exc:
+        status, stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")
+        message = f"interrupted by {stop_signal} at t = {p.t:.4f} s"
     wall = time.perf_counter() - wall0
-    if progress is not None:
+    if len(log) % width:  # the last row: close it with the state the run ended in
+        extend((st.dq_m, st.dq_s, st.f_h, st.f_e))
+    if status == "ok" and progress is not None:
         progress(1.0)
-    rows = np.frombuffer(log, dtype=np.float64).reshape(-1, len(LOG_COLUMNS))
+    rows = np.frombuffer(log, dtype=np.float64).reshape(-1, width)
     return Result.from_log(rows, scenario=scenario, controller=controller.name, plant=plant, wall_s=wall,
-                           steps=n_steps, seed=seed)
+                           steps=p.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
