@@ -2,7 +2,7 @@
 
 Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
 existing non-empty --out without --force), reported in one line without a traceback; 4 the run
-diverged; 130 / 143 interrupted by SIGINT / SIGTERM. Diverged and interrupted runs still save
+diverged; 3 --video was required and no OpenGL backend works; 130 / 143 interrupted by SIGINT / SIGTERM. Diverged and interrupted runs still save
 what they computed, with that status in summary.json.
 """
 
@@ -17,11 +17,13 @@ from datetime import datetime
 from pathlib import Path
 
 from teleop_mj import runner, scenario as scenario_mod
+from teleop_mj.artifacts import Artifacts
 from teleop_mj.controller import METHODS
 from teleop_mj.output import check_out
 from teleop_mj.sim import Interrupted
+from teleop_mj.video import VideoError
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 4
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_VIDEO, EXIT_DIVERGED = 0, 2, 3, 4
 EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
 
 
@@ -60,6 +62,17 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-video", action="store_true", help="do not render video.mp4")
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     p.add_argument("--no-figures", action="store_true", help="do not draw figures/")
+    p.add_argument("--video", action="store_true",
+                   help="require the video: fail (exit 3) when no OpenGL backend works instead of warning")
+    p.add_argument("--camera", default="rig", help="MJCF camera of the video (rig, closeup, master_closeup)")
+    p.add_argument("--fps", type=_positive_float("--fps"), default=30.0, help="video frames per second (default 30)")
+    p.add_argument("--width", type=int, default=640, help="video width in pixels, a multiple of 16 (default 640)")
+    p.add_argument("--height", type=int, default=480, help="video height in pixels, a multiple of 16 (default 480)")
+    p.add_argument("--log-hz", type=_positive_float("--log-hz"), default=1000.0,
+                   help="Rerun signal rate: samples decimated to at most this many per second (default 1000)")
+    p.add_argument("--spawn", action="store_true", help="also stream the recording to a new Rerun viewer")
+    p.add_argument("--connect", metavar="URL", help="also stream the recording to a running Rerun viewer"
+                   " (e.g. rerun+http://127.0.0.1:9876/proxy)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary table")
 
 
@@ -75,6 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
                       help=f"comma-separated controllers (default {','.join(METHODS)})")
     sub.add_parser("scenarios", help="list the presets and every settable key with unit and default")
     return parser
+
+
+def resolve_artifacts(args) -> Artifacts:
+    if args.video and args.no_video:
+        raise BadInput("--video and --no-video contradict each other: give one")
+    return Artifacts(figures=not args.no_figures, rerun=not args.no_rerun, video=not args.no_video,
+                     video_required=args.video, camera=args.camera, width=args.width, height=args.height,
+                     fps=args.fps, log_hz=args.log_hz, spawn=args.spawn, connect=args.connect).checked()
 
 
 def resolve_scenario(args) -> scenario_mod.Scenario:
@@ -118,10 +139,11 @@ def cmd_run(args, argv) -> int:
     sc = resolve_scenario(args)
     out = args.out or _default_out(sc.name, args.controller)
     check_out(out, force=args.force)
+    art = resolve_artifacts(args)
     show = not args.quiet and runner.stderr_is_tty() and sc.sim.duration >= 2.0
     progress = Progress(f"{sc.name}/{args.controller}") if show else None
     summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
-                         command=runner.command_line(argv), progress=progress)
+                         command=runner.command_line(argv), art=art, progress=progress)
     if not args.quiet:
         _print_summary({args.controller: summary}, out)
     return _exit_for([summary])
@@ -137,13 +159,14 @@ def cmd_compare(args, argv) -> int:
         raise ValueError(f"--controllers {args.controllers!r}: each controller once")
     out = args.out or _default_out(sc.name, "compare")
     check_out(out, force=args.force)
+    art = resolve_artifacts(args)
 
     def on_done(c, s):
         if not args.quiet:
             print(f"{c}: done in {s['wall_s']:.1f} s", file=sys.stderr)
 
     summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
-                               command=runner.command_line(argv), on_done=on_done)
+                               command=runner.command_line(argv), art=art, on_done=on_done)
     if not args.quiet:
         _print_summary(summaries, out)
     return _exit_for(list(summaries.values()))
@@ -179,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     except (BadInput, ValueError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except VideoError as exc:
+        print(f"teleop-mj: error: --video: {exc}", file=sys.stderr)
+        return EXIT_NO_VIDEO
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     except KeyboardInterrupt:

@@ -107,26 +107,27 @@ def write_recording(result, path: Path, *, log_hz: float = DEFAULT_LOG_HZ, spawn
     streams to a running one; the file is written either way. Returns a summary dict (path,
     bytes, wall_s, stride, samples per signal, scene frames, geoms, events, sinks).
     """
-    stride = _stride(result.control_dt, log_hz)
-    scene_stride = _stride(result.control_dt, scene_hz, what="scene_hz")
+    stride = _stride(result.sample_dt, log_hz)
+    scene_stride = _stride(result.sample_dt, scene_hz, what="scene_hz")
     path = _rrd_path(path)
     wall0 = time.perf_counter()
     idx = np.arange(0, len(result.t), stride)
 
+    model = _load_model()
     rec = _new_stream(f"{result.scenario.name} / {result.controller}")
     blueprint = _blueprint(_single_panels(), scene_name=f"Lift robot ({result.controller})",
-                           events=["events/**"], model=_load_model())
+                           events=["events/**"], model=model)
     with _Sinks(rec, path, spawn=spawn, connect=connect) as sinks:
         rec.send_blueprint(blueprint, make_active=True, make_default=True)
         _log_signals(rec, result, idx, prefix="")
-        scene = _log_scene(rec, result, scene_stride)
+        scene = _log_scene(rec, model, result, scene_stride)
         events = _log_events(rec, result, "events")
         rec.log("info", rr.TextDocument(_info_markdown(result, events), media_type="text/markdown"),
                 static=True)
     wall = time.perf_counter() - wall0
     return {"path": str(path), "bytes": path.stat().st_size, "wall_s": wall,
             "sim_wall_s": result.wall_s, "wall_ratio": wall / result.wall_s if result.wall_s else None,
-            "log_hz": log_hz, "stride": stride, "signal_hz": 1.0 / (stride * result.control_dt),
+            "log_hz": log_hz, "stride": stride, "signal_hz": 1.0 / (stride * result.sample_dt),
             "samples": len(idx), "signals": list(SIGNAL_PATHS.values()), **scene,
             "events": len(events), "sinks": sinks.names}
 
@@ -142,22 +143,24 @@ def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAUL
     if not results:
         raise ValueError("write_compare_recording: no results given")
     for r in results.values():
-        _stride(r.control_dt, log_hz)
+        _stride(r.sample_dt, log_hz)
+        _stride(r.sample_dt, scene_hz, what="scene_hz")
     path = _rrd_path(path)
     wall0 = time.perf_counter()
     names = {c: rr.escape_entity_path_part(str(c)) for c in results}
     first = next(iter(results))
     scenario = next(iter(results.values())).scenario.name
 
+    model = _load_model()
     rec = _new_stream(f"{scenario} / compare {', '.join(map(str, results))}")
     panels = _compare_panels(list(names.values()))
     blueprint = _blueprint(panels, scene_name=f"Lift robot ({first})",
-                           events=[f"compare/{n}/events/**" for n in names.values()], model=_load_model())
+                           events=[f"compare/{n}/events/**" for n in names.values()], model=model)
     out: dict = {"path": str(path), "log_hz": log_hz, "controllers": {}}
     with _Sinks(rec, path, spawn=spawn, connect=connect) as sinks:
         rec.send_blueprint(blueprint, make_active=True, make_default=True)
         for k, (controller, result) in enumerate(results.items()):
-            stride = _stride(result.control_dt, log_hz)
+            stride = _stride(result.sample_dt, log_hz)
             idx = np.arange(0, len(result.t), stride)
             hue = _CONTROLLER_COLORS[k % len(_CONTROLLER_COLORS)]
             _log_signals(rec, result, idx, prefix=f"compare/{names[controller]}/", label=str(controller),
@@ -165,7 +168,8 @@ def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAUL
             ev = _log_events(rec, result, f"compare/{names[controller]}/events", label=str(controller))
             out["controllers"][str(controller)] = {"stride": stride, "samples": len(idx), "events": len(ev),
                                                    "sim_wall_s": result.wall_s}
-        scene = _log_scene(rec, results[first], _stride(results[first].control_dt, scene_hz, what="scene_hz"))
+        scene = _log_scene(rec, model, results[first],
+                           _stride(results[first].sample_dt, scene_hz, what="scene_hz"))
         rec.log("info", rr.TextDocument(_compare_markdown(results, first), media_type="text/markdown"),
                 static=True)
     out.update(scene_controller=str(first), **scene, sinks=sinks.names, wall_s=time.perf_counter() - wall0,
@@ -178,6 +182,34 @@ def decimation_indices(t: np.ndarray, control_dt: float, log_hz: float) -> np.nd
     return np.arange(0, len(t), _stride(control_dt, log_hz))
 
 
+def read_scalars(path, prefix: str = "signals/") -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{entity path: (sim_time [s], values)} of the Scalars entities under ``prefix`` of an .rrd.
+
+    Read back with rerun's chunk reader (rerun.chunk.RrdReader; rerun.dataframe is gone in 0.41).
+    Entity paths without the leading "/", e.g. "signals/error/e_P".
+    """
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    prefix = "/" + prefix.lstrip("/")
+    parts: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.is_static or not chunk.entity_path.startswith(prefix):
+            continue
+        rb = chunk.to_record_batch()
+        if "Scalars:scalars" not in rb.schema.names or TIMELINE not in rb.schema.names:
+            continue
+        parts.setdefault(chunk.entity_path[1:], []).append(
+            (rb.column(TIMELINE).cast(pa.int64()).to_numpy(), rb.column("Scalars:scalars").flatten().to_numpy()))
+    out = {}
+    for entity, chunks in parts.items():
+        t = np.concatenate([c[0] for c in chunks])
+        v = np.concatenate([c[1] for c in chunks])
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order] * 1e-9, v[order])
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # streams and sinks
 
@@ -186,6 +218,7 @@ def _new_stream(name: str) -> rr.RecordingStream:
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     if not rec.is_enabled():
         raise RuntimeError("Rerun logging is disabled (environment variable RERUN=off?): no recording written")
+    rec.send_recording_name(name)  # buffered until the sinks are set, then sent to all of them
     return rec
 
 
@@ -243,7 +276,7 @@ class _Sinks:
     def __exit__(self, exc_type, exc, tb) -> None:
         error = None
         try:
-            self.rec.flush(timeout_sec=10.0 if self.live else 1e38)
+            self.rec.flush(timeout_sec=5.0 if self.live else 1e38)
         except Exception as e:  # a live viewer that isn't there
             error = e
         finally:
@@ -258,8 +291,13 @@ class _Sinks:
 
 
 def _stride(control_dt: float, hz: float, *, what: str = "log_hz") -> int:
-    if not (isinstance(hz, (int, float)) and math.isfinite(hz) and hz > 0):
+    try:
+        ok = math.isfinite(float(hz)) and float(hz) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise ValueError(f"{what} must be a finite number > 0, got {hz!r}")
+    hz = float(hz)
     if not control_dt > 0:
         raise ValueError(f"control_dt must be > 0, got {control_dt!r}")
     # rate / hz, rounded so that 1e4 Hz / 1e3 Hz is 10 and not 10.000000000000002 -> 11
@@ -326,7 +364,7 @@ def _log_events(rec, result, entity: str, *, label: str | None = None) -> list[t
 def _info_markdown(result, events) -> str:
     t = result.t
     lines = [f"# {result.scenario.name} / {result.controller}", "",
-             f"* sim time: {t[0]:.4f} to {t[-1]:.4f} s, control step {result.control_dt:g} s, seed {result.seed}",
+             f"* sim time: {t[0]:.4f} to {t[-1]:.4f} s, control step {result.sample_dt:g} s, seed {result.seed}",
              f"* simulation wall time: {result.wall_s:.2f} s", "", "## Events", ""]
     lines += [f"* {ts:.4f} s: {text}" for ts, text, _ in events] or ["* none"]
     return "\n".join(lines)
@@ -415,8 +453,7 @@ def mat_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     return np.where(q[..., 3:4] < 0, -q, q)
 
 
-def _log_scene(rec, result, stride: int) -> dict:
-    model = _load_model()
+def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
     data = mujoco.MjData(model)
     adr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
     idx = np.arange(0, len(result.t), stride)
@@ -451,7 +488,7 @@ def _log_scene(rec, result, stride: int) -> dict:
     for j, g in enumerate(moving):
         rec.send_columns(f"scene/{geom_name(model, g)}", indexes=[times],
                          columns=rr.Transform3D.columns(translation=pos[:, j], quaternion=quat[:, j]), strict=True)
-    return {"scene_frames": len(idx), "scene_hz": 1.0 / (stride * result.control_dt),
+    return {"scene_frames": len(idx), "scene_hz": 1.0 / (stride * result.sample_dt),
             "geoms": model.ngeom - len(skipped), "moving_geoms": len(moving), "skipped_geoms": skipped}
 
 

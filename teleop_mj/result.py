@@ -93,6 +93,23 @@ class Result:
                    stop_signal=stop_signal, s_e0=plant.s_e0,
                    warnings=plant.warnings())
 
+    @classmethod
+    def load(cls, folder: Path) -> "Result":
+        """A finished run back from its folder (timeseries.npz + summary.json)."""
+        import json
+
+        from teleop_mj.scenario import Scenario
+
+        folder = Path(folder)
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        with np.load(folder / "timeseries.npz") as npz:
+            signals = {k: npz[k].astype(np.float64) for k in SIGNALS}
+        return cls(signals=signals, scenario=Scenario.from_dict(summary["parameters"]),
+                   controller=summary["controller"], control_dt=summary["control_dt_s"], steps=summary["steps"],
+                   wall_s=summary["wall_s"], seed=summary["seed"], l_m=summary["l_m"], l_s=summary["l_s"],
+                   status=summary["status"], message=summary["message"], stop_signal=summary["stop_signal"],
+                   s_e0=summary["s_e0"], warnings=summary["mujoco_warnings"])
+
     def save_npz(self, path: Path) -> None:
         """timeseries.npz: float64 signals, with contact_h, contact_e, saturated as 0/1 uint8."""
         np.savez(path, **{k: (self.signals[k].astype(np.uint8) if k in FLAGS else self.signals[k]) for k in SIGNALS})

@@ -6,6 +6,7 @@ the folder layout the README documents.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import shutil
@@ -20,7 +21,9 @@ import mujoco
 import numpy as np
 
 from teleop_mj import metrics
+from teleop_mj.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
 from teleop_mj.output import Staging, write_json
+from teleop_mj.result import Result
 from teleop_mj.sim import Interrupted, simulate
 
 
@@ -50,6 +53,9 @@ def summarize(result, *, command: str) -> dict:
         "control_dt_s": result.control_dt,
         "steps": result.steps,
         "samples": int(len(result.t)),
+        "l_m": result.l_m,
+        "l_s": result.l_s,
+        "s_e0": result.s_e0,
         "wall_s": result.wall_s,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "mujoco_warnings": result.warnings,
@@ -59,19 +65,20 @@ def summarize(result, *, command: str) -> dict:
     }
 
 
-def write_run(folder: Path, result, *, command: str) -> dict:
-    """Write a finished run into ``folder`` (summary.json last)."""
+def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> dict:
+    """Write a finished (or stopped) run into ``folder``: timeseries, artifacts, summary.json last."""
     result.save_npz(folder / "timeseries.npz")
     summary = summarize(result, command=command)
+    summary["artifacts"] = write_run_artifacts(folder, result, art)
     write_json(folder / "summary.json", summary)
     return summary
 
 
-def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command: str,
+def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command: str, art: Artifacts = NONE,
         progress: Callable[[float], None] | None = None) -> dict:
     with Staging(out, force=force) as tmp:
         result = simulate(scenario, controller, seed=seed, progress=progress)
-        return write_run(tmp, result, command=command)
+        return write_run(tmp, result, command=command, art=art)
 
 
 def _worker_init() -> None:
@@ -85,9 +92,9 @@ def _raise_interrupted(signum, frame):
 
 
 def _run_in_worker(args) -> tuple[str, dict]:
-    scenario, controller, seed, folder, command = args
+    scenario, controller, seed, folder, command, art = args
     result = simulate(scenario, controller, seed=seed)
-    return controller, write_run(Path(folder), result, command=command)
+    return controller, write_run(Path(folder), result, command=command, art=art)
 
 
 # metrics shown in comparison.md and in the CLI's summary table, with their units
@@ -119,13 +126,15 @@ def table(summaries: dict[str, dict]) -> str:
 
 
 def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: int, command: str,
-            on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
-    """One run per controller in out/<controller>/ (both cores), plus comparison.json and .md."""
+            art: Artifacts = NONE, on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
+    """One run per controller in out/<controller>/ (both cores), comparison.json and .md, and the
+    overlaid artifacts (figures/, recording.rrd, the side-by-side video.mp4)."""
     with Staging(out, force=force) as tmp:
         jobs = []
         for c in controllers:
             (tmp / c).mkdir()
-            jobs.append((scenario, c, seed, str(tmp / c), command))
+            # live viewers take the comparison's one recording, not each run's
+            jobs.append((scenario, c, seed, str(tmp / c), command, dataclasses.replace(art, spawn=False, connect=None)))
         summaries: dict[str, dict] = {}
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
@@ -160,6 +169,9 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
                       "status": {c: s["status"] for c, s in summaries.items()},
                       "metrics": {c: s["metrics"] for c, s in summaries.items()},
                       "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
+        if stopped is None:
+            results = {c: Result.load(tmp / c) for c in summaries}
+            comparison["artifacts"] = write_compare_artifacts(tmp, results, art)
         (tmp / "comparison.md").write_text(
             f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n", encoding="utf-8")
         write_json(tmp / "comparison.json", comparison)

@@ -46,6 +46,11 @@ class Scenario:
             out[section] = dataclasses.asdict(getattr(self, section))
         return out
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        """Inverse of ``to_dict`` (a summary.json's "parameters"); every value validated again."""
+        return cls(name=data["name"], **{s: P.SECTIONS[s](**data[s]) for s in P.SECTIONS if s in data})
+
     def replace(self, overrides: dict[str, Any], *, from_text: bool = False) -> "Scenario":
         """A copy with ``{"section.key": value}`` overrides, every key and value checked.
 

@@ -10,7 +10,8 @@ import pytest
 from teleop_mj.cli import main
 from teleop_mj.result import SIGNALS
 
-SHORT = ["--duration", "0.3", "--quiet"]
+NO_ARTIFACTS = ["--no-video", "--no-rerun", "--no-figures"]
+SHORT = ["--duration", "0.3", "--quiet", *NO_ARTIFACTS]
 
 
 def run_cli(capsys, *argv):
@@ -28,7 +29,8 @@ def one_line_error(err: str) -> str:
 
 def test_run_writes_timeseries_and_summary(tmp_path, capsys):
     out = tmp_path / "r"
-    code, stdout, _ = run_cli(capsys, "run", "--out", str(out), "--duration", "0.3", "--set", "teleop.beta=0.05")
+    code, stdout, _ = run_cli(capsys, "run", "--out", str(out), "--duration", "0.3", "--set", "teleop.beta=0.05",
+                              *NO_ARTIFACTS)
     assert code == 0
     assert "| e_P_max_lifted |" in stdout and str(out) in stdout
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
@@ -114,7 +116,8 @@ def test_toml_scenario_overrides_and_is_named_after_the_file(tmp_path, capsys):
 
 def test_compare_writes_one_run_per_controller_and_a_table(tmp_path, capsys):
     out = tmp_path / "c"
-    code, stdout, _ = run_cli(capsys, "compare", "--controllers", "endob,baseline", "--duration", "0.3", "--out", str(out))
+    code, stdout, _ = run_cli(capsys, "compare", "--controllers", "endob,baseline", "--duration", "0.3", "--out", str(out),
+                              *NO_ARTIFACTS)
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == ["baseline", "comparison.json", "comparison.md", "endob"]
     for c in ("endob", "baseline"):

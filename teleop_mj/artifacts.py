@@ -1,0 +1,118 @@
+"""What a run shows besides its numbers: figures/, recording.rrd, video.mp4.
+
+They read a finished Result and never steer the loop. Heavy libraries (matplotlib, rerun, the
+renderer) are imported only when their artifact is made. Options are checked up front, before a
+run starts, so a bad camera or size costs no simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Artifacts:
+    """Which artifacts to make, and how (the CLI's --no-* and video/recording options)."""
+
+    figures: bool = True
+    rerun: bool = True
+    video: bool = True
+    video_required: bool = False  # --video: no GL backend is an error (exit 3), not a warning
+    video_skipped: str = ""  # why the video was switched off after the backend check
+    camera: str = "rig"
+    width: int = 640
+    height: int = 480
+    fps: float = 30.0
+    log_hz: float = 1000.0
+    spawn: bool = False
+    connect: str | None = None
+
+    def checked(self) -> "Artifacts":
+        """Validate the options and find a GL backend; a copy with the video off if none (unless required).
+
+        Raises ValueError for bad options and video.VideoError when a required video cannot be made.
+        """
+        if not (isinstance(self.log_hz, (int, float)) and math.isfinite(self.log_hz) and self.log_hz > 0):
+            raise ValueError(f"--log-hz {self.log_hz!r}: must be a positive number of samples per second")
+        if not self.video:
+            return self
+        from teleop_mj import video
+
+        video.check_video_options(width=self.width, height=self.height, fps=self.fps, camera=self.camera)
+        try:
+            video.select_backend()
+        except video.VideoError as exc:
+            if self.video_required:
+                raise
+            print(f"teleop-mj: warning: no video: {exc}", file=sys.stderr)
+            return dataclasses.replace(self, video=False, video_skipped=str(exc))
+        return self
+
+
+NONE = Artifacts(figures=False, rerun=False, video=False)
+
+
+def write_run_artifacts(folder: Path, result, art: Artifacts) -> dict:
+    """Figures, recording and video of one run into ``folder``; returns what was made (for summary.json)."""
+    made: dict = {}
+    if art.figures:
+        from teleop_mj import figures
+
+        made["figures"] = [f"figures/{p.name}" for p in figures.write_run_figures(result, folder / "figures")]
+    if art.rerun:
+        made["rerun"] = _recording(folder, art, result)
+    if art.video:
+        from teleop_mj import video
+
+        info = video.render_video(result, folder / "video.mp4", camera=art.camera, width=art.width,
+                                  height=art.height, fps=art.fps)
+        made["video"] = {"file": "video.mp4", **info}
+    elif art.video_skipped:
+        made["video"] = {"skipped": art.video_skipped}
+    return made
+
+
+def write_compare_artifacts(folder: Path, results: dict, art: Artifacts) -> dict:
+    """Overlaid figures, one recording with every controller, a side-by-side video."""
+    made: dict = {}
+    if not results:
+        return made
+    if art.figures:
+        from teleop_mj import figures
+
+        made["figures"] = [f"figures/{p.name}" for p in figures.write_compare_figures(results, folder / "figures")]
+    if art.rerun:
+        made["rerun"] = _recording(folder, art, results, compare=True)
+    if art.video:
+        from teleop_mj import video
+
+        info = video.render_side_by_side(results, folder / "video.mp4", camera=art.camera, width=art.width,
+                                          height=art.height, fps=art.fps)
+        made["video"] = {"file": "video.mp4", **info}
+    elif art.video_skipped:
+        made["video"] = {"skipped": art.video_skipped}
+    return made
+
+
+def _recording(folder: Path, art: Artifacts, what, *, compare: bool = False) -> dict:
+    from teleop_mj import recording
+
+    write = recording.write_compare_recording if compare else recording.write_recording
+    try:
+        info = write(what, folder / "recording.rrd", log_hz=art.log_hz, spawn=art.spawn, connect=art.connect)
+    except ConnectionError as exc:  # the file is complete; only the live viewer was unreachable
+        print(f"teleop-mj: warning: live viewer: {exc}", file=sys.stderr)
+        info = {"viewer_error": str(exc)}
+    keep = ("bytes", "samples", "signal_hz", "scene_frames", "scene_hz", "wall_s", "wall_ratio",
+            "viewer_error")
+    return {"file": "recording.rrd", **{k: _jsonable(v) for k, v in info.items() if k in keep}}
+
+
+def _jsonable(v):
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v if isinstance(v, (int, float, str, bool, type(None), dict)) else str(v)
