@@ -14,7 +14,8 @@
   </visual>
 
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.83 0.85" rgb2="0.74 0.75 0.78" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.62 0.63 0.66" rgb2="0.52 0.53 0.56" width="512" height="512"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.78" rgb2="0.12 0.14 0.18" width="512" height="3072"/>
     <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>
   </asset>
 
@@ -24,9 +25,10 @@
     <!-- the floor supports the body's feet (MuJoCo contact, solref on the feet) -->
     <geom name="floor" type="plane" size="4 4 0.05" material="floor" contype="1" conaffinity="1" condim="1"/>
     <!-- frames master, hand, slave and body from the front (-y), slightly above -->
-    <camera name="rig" pos="-0.2 -3.1 1.0" xyaxes="1 0 0 0 0.22 1" fovy="45"/>
-    <!-- close-up of slave tip under the body -->
-    <camera name="closeup" pos="0.75 -1.2 0.55" xyaxes="1 0 0 0 0.12 1" fovy="45"/>
+    <camera name="rig" pos="-0.08 -2.6 0.95" xyaxes="1 0 0 0 0.154 1" fovy="45"/>
+    <!-- close-up of the slave lever and its tip on the body's underside, looking into the slot
+         between the feet from the left front -->
+    <camera name="closeup" pos="-1.3 -0.8 0.27" xyaxes="0.385 -0.923 0 -0.0664 -0.0277 0.997" fovy="26"/>
     <!-- close-up of the operator's hand on the master tip -->
     <camera name="master_closeup" pos="-0.75 -1.0 0.6" xyaxes="1 0 0 0 0.1 1" fovy="45"/>
   </worldbody>

@@ -2,11 +2,12 @@
 
 Windows:
 * ``after_1s``: t >= 1 s (the paper's plots compare converged errors).
-* ``steady``: t >= 1 s leaving out |t - 5| < 0.3 s (the turn of the desired path), for the
-  "paper" scenario where the body never lifts.
-* ``lifted``: from lift-off + 0.4 s to touch-down - 0.4 s, leaving out |t - 5| < 0.3 s (the
-  turn of the desired path). Lift-off and touch-down are s_e crossing 1 mm: MuJoCo's floor is
-  soft, the body rises by its tiny sink depth before it truly lifts.
+* ``steady``: t >= 1 s leaving out |t - turn| < 0.3 s around each turn of the desired path
+  (t_turn, 3 t_turn, ...), for the "paper" scenario where the body never lifts.
+* ``lifted``: from each lift-off + 0.4 s to its touch-down - 0.4 s, leaving out the turns.
+  Lift-off and touch-down are s_e crossing 1 mm: MuJoCo's floor is soft, the body rises by its
+  tiny sink depth before it truly lifts.
+A run of several operator cycles (``operator.cycles``) also gets per-cycle metrics.
 """
 
 from __future__ import annotations
@@ -20,25 +21,45 @@ WINDOW_MARGIN = 0.4  # s
 TURN_EXCLUSION = 0.3  # s
 
 
-def _crossings(t: np.ndarray, s_e: np.ndarray) -> tuple[float | None, float | None]:
-    up = np.flatnonzero(s_e > LIFT_THRESHOLD)
-    if up.size == 0:
-        return None, None
-    i0 = up[0]
-    down = np.flatnonzero(s_e[i0:] < LIFT_THRESHOLD)
-    return float(t[i0]), (float(t[i0 + down[0]]) if down.size else None)
+def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
+    """(lift-off, touch-down) times of every lift; touch-down None if the run ends lifted."""
+    up = s_e > LIFT_THRESHOLD
+    edges = np.flatnonzero(np.diff(up.astype(np.int8)))
+    events = [(i + 1, up[i + 1]) for i in edges]
+    if up.size and up[0]:
+        events.insert(0, (0, True))
+    out, start = [], None
+    for i, rising in events:
+        if rising:
+            start = float(t[i])
+        elif start is not None:
+            out.append((start, float(t[i])))
+            start = None
+    if start is not None:
+        out.append((start, None))
+    return out
+
+
+def _turns(result) -> np.ndarray:
+    op = result.scenario.operator
+    return op.t_turn * (1 + 2 * np.arange(op.cycles))
+
+
+def _away_from_turns(t: np.ndarray, turns: np.ndarray) -> np.ndarray:
+    keep = np.ones_like(t, dtype=bool)
+    for turn in turns:
+        keep &= np.abs(t - turn) >= TURN_EXCLUSION
+    return keep
 
 
 def windows(result) -> dict[str, np.ndarray]:
     t = result.t
-    lift_off, touch_down = _crossings(t, result["s_e"])
-    out = {"after_1s": t >= 1.0, "steady": (t >= 1.0) & (np.abs(t - 5.0) >= TURN_EXCLUSION)}
-    if lift_off is not None:
+    away = _away_from_turns(t, _turns(result))
+    lifted = np.zeros_like(t, dtype=bool)
+    for lift_off, touch_down in lifts(t, result["s_e"]):
         end = touch_down if touch_down is not None else t[-1] + WINDOW_MARGIN
-        out["lifted"] = (t >= lift_off + WINDOW_MARGIN) & (t <= end - WINDOW_MARGIN) & (np.abs(t - 5.0) >= TURN_EXCLUSION)
-    else:
-        out["lifted"] = np.zeros_like(t, dtype=bool)
-    return out
+        lifted |= (t >= lift_off + WINDOW_MARGIN) & (t <= end - WINDOW_MARGIN)
+    return {"after_1s": t >= 1.0, "steady": (t >= 1.0) & away, "lifted": lifted & away}
 
 
 def _max_rms(x: np.ndarray, mask: np.ndarray) -> tuple[float | None, float | None]:
@@ -50,17 +71,13 @@ def _max_rms(x: np.ndarray, mask: np.ndarray) -> tuple[float | None, float | Non
 
 def compute(result) -> dict:
     t = result.t
-    lift_off, touch_down = _crossings(t, result["s_e"])
+    events = lifts(t, result["s_e"])
     w = windows(result)
     both = (result["contact_h"] > 0) & (result["contact_e"] > 0)
-    m: dict = {"lift_off_s": lift_off, "touch_down_s": touch_down}
+    m: dict = {"lift_off_s": events[0][0] if events else None, "touch_down_s": events[0][1] if events else None,
+               "lifts": len(events)}
     for wname, mask in w.items():
-        for sig in ("e_P", "e_F"):
-            mx, rms = _max_rms(result[sig], mask)
-            m[f"{sig}_max_{wname}"] = mx
-            m[f"{sig}_rms_{wname}"] = rms
-        _, m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)
-        _, m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)
+        m.update(_errors(result, mask, both, wname))
     m["lifted_window_s"] = float(w["lifted"].sum() * result.sample_dt)
     m["s_e_max_m"] = float(result["s_e"].max())
     m["f_e_max_N"] = float(result["f_e"].max())
@@ -69,4 +86,35 @@ def compute(result) -> dict:
         m[f"{tau}_absmax"] = float(np.abs(result[tau]).max())
         m[f"{tau}_total_variation"] = float(np.abs(np.diff(result[tau])).sum())
     m["saturated_fraction"] = float(result["saturated"].mean())
+    if result.scenario.operator.cycles > 1:
+        m["cycles"] = _per_cycle(result, w, both)
     return m
+
+
+def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str) -> dict:
+    m = {}
+    for sig in ("e_P", "e_F"):
+        m[f"{sig}_max_{wname}"], m[f"{sig}_rms_{wname}"] = _max_rms(result[sig], mask)
+    m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)[1]
+    m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)[1]
+    return m
+
+
+def _per_cycle(result, w: dict, both: np.ndarray) -> list[dict]:
+    """Lift-off, touch-down, lift and lifted-window errors of each operator cycle."""
+    t, period = result.t, 2 * result.scenario.operator.t_turn
+    out = []
+    for i in range(result.scenario.operator.cycles):
+        span = (t >= i * period) & (t < (i + 1) * period)
+        if not span.any():
+            break
+        t0 = i * period
+        mine = [ev for ev in lifts(t, result["s_e"]) if t0 <= ev[0] < t0 + period]
+        c = {"cycle": i + 1, "start_s": t0,
+             "lift_off_s": mine[0][0] if mine else None, "touch_down_s": mine[0][1] if mine else None,
+             "s_e_max_m": float(result["s_e"][span].max()), "f_e_max_N": float(result["f_e"][span].max()),
+             "saturated_fraction": float(result["saturated"][span].mean())}
+        for sig in ("e_P", "e_F"):
+            c[f"{sig}_max_lifted"], c[f"{sig}_rms_lifted"] = _max_rms(result[sig], w["lifted"] & span)
+        out.append(c)
+    return out

@@ -17,11 +17,14 @@ from teleop_mj.params import Operator
 
 
 def desired_path(op: Operator, t: float) -> tuple[float, float, float]:
-    """(s_h^r, ds_h^r, dds_h^r): A (1 - e^-t) before t_turn, A (1 - e^(t - 2 t_turn)) until 2 t_turn, then 0.
+    """(s_h^r, ds_h^r, dds_h^r): A (1 - e^-t) before t_turn, A (1 - e^(t - 2 t_turn)) until 2 t_turn,
+    repeated ``cycles`` times, then 0.
 
-    Continuous everywhere; its slope flips sign at t_turn (the blip in the errors at t = 5 s).
+    Continuous everywhere; its slope flips sign at each turn (the blip in the errors at t = 5 s).
     """
     A, T = op.s_ref_amp, op.t_turn
+    if op.cycles > 1 and t < 2 * T * op.cycles:
+        t = math.fmod(t, 2 * T)
     if t < T:
         e = A * math.exp(-t)
         return A - e, e, -e

@@ -94,7 +94,8 @@ class Operator(Validated):
     b_h: float = param(101.0, "N/m", "hand stiffness toward the desired path", ">0")
     lambda_h: float = param(0.5, "-", "force feedback coefficient, f_h^H = (1 + lambda_h) f_h", ">=0")
     s_ref_amp: float = param(0.2, "m", "amplitude of s_h^r = A (1 - e^-t), A (1 - e^(t - 2 t_turn))", ">=0")
-    t_turn: float = param(5.0, "s", "time the desired path turns back down (path ends at 2 t_turn)", ">0")
+    t_turn: float = param(5.0, "s", "time the desired path turns back down (one cycle lasts 2 t_turn)", ">0")
+    cycles: int = param(1, "-", "how many times the desired path repeats (then it rests at 0)", ">=1")
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,8 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
              {"teleop.beta": 0.04}),
     "paper": ("Sect. 4 verbatim (alpha = 0.2, beta = 0.1): the body stays on the floor, f_e peaks near 394 N",
               {"teleop.beta": 0.1}),
+    "lift-cycles": ("12 lift cycles of the lift scenario in 120 s, logged at 1 kHz (a long run)",
+                    {"teleop.beta": 0.04, "operator.cycles": 12, "sim.duration": 120.0, "sim.log_every": 10}),
 }
 
 
