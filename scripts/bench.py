@@ -1,26 +1,43 @@
-"""Speed of teleop_mj, as ratios measured in one run on the same model.
+"""Speed and memory of teleop_mj, as ratios measured in one run on the same model.
 
-    python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json]
+    python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json] [--no-artifacts] [--no-memory]
 
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
 * plant:       the plant alone per step (armature, contact law, plant terms, mj_step1/2), zero torques;
 * closed loop: one step of the full 10 s lift run (plant + controller + logging), from simulate();
-and prints closed-loop / bare and the real-time factor of the 10 s run.
+and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on that run:
+* recording:   write_recording's wall time as a fraction of the simulation's;
+* video:       frames per second of the whole video path (render + overlay + H.264 encode) at 640x480;
+* memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 3 and 12 cycles
+               (30 s and 120 s, logged at 1 kHz), each in a fresh process.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import mujoco
 
 from teleop_mj.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
+
+
+def _peak_rss_mb(cycles: int) -> float:
+    """Peak RSS of a lift-cycles run in a fresh process (resource.getrusage of the child)."""
+    code = ("import resource, sys, tempfile; from teleop_mj.cli import main; "
+            "d = tempfile.mkdtemp(); "
+            f"rc = main(['run', '--scenario', 'lift-cycles', '--set', 'operator.cycles={cycles}', "
+            f"'--duration', '{10 * cycles}', '--out', d + '/r', '--quiet', '--no-video', '--no-rerun', '--no-figures']); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(proc.stdout.split()[-1]) / 1024
 
 
 def per_step(fn, n: int) -> float:
@@ -35,6 +52,8 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", default="endob")
     ap.add_argument("--scenario", default="lift")
     ap.add_argument("--json", help="also write the numbers to this file")
+    ap.add_argument("--no-artifacts", dest="artifacts", action="store_false", help="skip recording and video")
+    ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
     args = ap.parse_args(argv)
 
     sc = preset(args.scenario)
@@ -59,6 +78,20 @@ def main(argv=None) -> int:
         best["closed_loop_us"].append(r.wall_s / r.steps * 1e6)
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
+    if args.artifacts:
+        import tempfile
+
+        from teleop_mj import recording, video
+
+        with tempfile.TemporaryDirectory() as tmp:
+            rec = recording.write_recording(r, Path(tmp) / "recording.rrd")
+            out["recording_over_sim"] = rec["wall_s"] / r.wall_s
+            short = simulate(sc.replace({"sim.duration": 3.0}), args.controller)
+            vid = video.render_video(short, Path(tmp) / "video.mp4")
+            out["video_fps_640x480"] = vid["render_fps"]
+    if args.memory:
+        for cycles in (3, 12):
+            out[f"peak_rss_MB_lift_cycles_{cycles}"] = _peak_rss_mb(cycles)
     out["closed_loop_over_bare"] = out["closed_loop_us"] / out["bare_us"]
     out["plant_over_bare"] = out["plant_us"] / out["bare_us"]
     out["realtime_factor"] = sc.sim.duration / out["run_wall_s"]
