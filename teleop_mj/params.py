@@ -65,6 +65,8 @@ class Sim(Validated):
     duration: float = param(10.0, "s", "simulated time", ">0")
     dt: float = param(1e-4, "s", "MuJoCo physics step", ">0")
     control_every: int = param(1, "steps", "controller period in physics steps (torques held between)", ">=1")
+    control_dt: float = param(0.0, "s", "controller period in seconds, a whole multiple of dt (0: use control_every)",
+                              ">=0")
     log_every: int = param(1, "steps", "log every N-th control step (decimation for long runs)", ">=1")
 
     def _check(self) -> None:
@@ -72,6 +74,21 @@ class Sim(Validated):
             raise ValueError(f"sim.dt = {self.dt!r}: must be <= 1e-3 s (the contact stiffness K_h needs a fine step)")
         if self.duration / self.dt > 2e8:
             raise ValueError(f"sim.duration / sim.dt = {self.duration / self.dt:.3g} steps: must be <= 2e8")
+        if self.control_dt > 0:
+            if self.control_every != 1:
+                raise ValueError(f"sim.control_dt = {self.control_dt!r} and sim.control_every = {self.control_every}:"
+                                 " give one of the two")
+            n = self.control_dt / self.dt
+            if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
+                raise ValueError(f"sim.dt = {self.dt!r} is not a whole fraction of the control period sim.control_dt"
+                                 f" = {self.control_dt!r}: choose dt = control_dt / N for a whole N >= 1")
+        if self.duration < self.dt:
+            raise ValueError(f"sim.duration = {self.duration!r}: must be at least one step sim.dt = {self.dt!r}")
+
+    @property
+    def steps_per_control(self) -> int:
+        """Physics steps per control step: control_dt / dt when control_dt is set, else control_every."""
+        return int(round(self.control_dt / self.dt)) if self.control_dt > 0 else self.control_every
 
 
 @dataclass(frozen=True)

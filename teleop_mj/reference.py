@@ -25,7 +25,7 @@ mode limiting the step, and s_e = 0 exactly at rest. MuJoCo's floor differs: a s
 the slave unloads it, and sinks ~0.7 mm into at the touch-down impact; the runs differ most there.
 
 ``simulate_reference`` runs it with the loop of teleop_mj.sim: the controller (make_controller, the
-same objects as on the MuJoCo plant) reads a Measurement of state k every ``sim.control_every``
+same objects as on the MuJoCo plant) reads a Measurement of state k every ``sim.steps_per_control``
 steps and its torques are held until the next control step; each physics step dt is one RK4 step
 (touch-down: two partial steps). The result is a teleop_mj.result.Result with the same signals.
 """
@@ -147,7 +147,7 @@ def simulate_reference(scenario, controller: Controller | str = "endob", *, seed
     ``scenario.plant.kinematics`` is ignored: the reference always has the paper's s = l q.
     """
     sim = scenario.sim
-    dt, N = sim.dt, sim.control_every
+    dt, N = sim.dt, sim.steps_per_control
     n_steps = int(round(sim.duration / dt))
     if isinstance(controller, str):
         controller = make_controller(controller, scenario, l_m=L_M, l_s=L_S, dt=N * dt)

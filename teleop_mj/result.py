@@ -84,7 +84,7 @@ class Result:
             for name in NEXT_COLUMNS:
                 x = raw[name.removesuffix("_next")]
                 raw[name] = np.append(x[1:], x[-1:])
-        control_dt = scenario.sim.dt * scenario.sim.control_every
+        control_dt = scenario.sim.dt * scenario.sim.steps_per_control
         if rows.shape[1] not in (len(LOG_COLUMNS), len(LOG_COLUMNS) + len(NEXT_COLUMNS)):
             raise ValueError(f"log rows have {rows.shape[1]} columns: expected LOG_COLUMNS (+ NEXT_COLUMNS)")
         sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt)

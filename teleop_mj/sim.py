@@ -62,7 +62,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
-    N, L = sim.control_every, sim.log_every
+    N, L = sim.steps_per_control, sim.log_every
     if isinstance(controller, str):
         controller = make_controller(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt)
     controller.reset()

@@ -1,0 +1,112 @@
+"""Runs that go wrong: divergence, MuJoCo warnings, interruption; they stop cleanly and keep their results."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+from teleop_mj.cli import main
+from teleop_mj.controller import make_controller
+from teleop_mj.plant import LiftPlant
+from teleop_mj.scenario import preset
+from teleop_mj.sim import simulate
+
+LIFT = preset("lift")
+NO_ARTIFACTS = ["--no-video", "--no-rerun", "--no-figures", "--quiet"]
+
+
+def test_an_unstable_step_diverges_with_time_signal_and_cause():
+    # K_h = 1e8 on the 0.2525 kg hand: w dt = 2 at dt = 1e-4, beyond explicit integration's reach
+    r = simulate(LIFT.replace({"contact.K_h": 1e8, "sim.duration": 2.0}), "endob")
+    assert r.status == "diverged"
+    assert r.message.startswith("diverged at t = ")
+    assert any(name in r.message for name in ("s_h", "q_m", "f_h", "dq_m", "tau_m", "q_s", "dq_s", "f_e", "tau_s"))
+    assert "dt" in r.message or "gains" in r.message or "range" in r.message
+    assert 0 < len(r.t) < 20000 and r.steps == len(r.t)
+    assert all(np.isfinite(r[k][:-1]).all() for k in ("s_h", "s_m", "s_s", "s_e"))
+
+
+def test_cli_diverged_run_exits_4_and_saves_partial_results(tmp_path, capsys):
+    out = tmp_path / "r"
+    code = main(["run", "--out", str(out), "--set", "contact.K_h=1e8", "--duration", "2", *NO_ARTIFACTS])
+    err = capsys.readouterr().err
+    assert code == 4
+    assert err.count("\n") == 1 and "diverged at t = " in err and "partial results saved" in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "diverged" and s["message"] in err
+    ts = np.load(out / "timeseries.npz")
+    assert 0 < len(ts["t"]) == s["samples"] < 20000
+
+
+class _Poke:
+    """A controller that does something to the run at time t_at (tests only)."""
+
+    def __init__(self, scenario, plant, t_at, action):
+        self.inner = make_controller("endob", scenario, l_m=plant.l_m, l_s=plant.l_s, dt=scenario.sim.dt)
+        self.name, self.t_at, self.action, self.plant = "endob", t_at, action, plant
+
+    def reset(self):
+        self.inner.reset()
+
+    def step(self, m):
+        if m.t >= self.t_at:
+            self.action(self.plant)
+        out = self.inner.step(m)
+        for k in ("u_P", "u_F", "d_P_hat", "d_F_hat", "saturated"):
+            setattr(self, k, getattr(self.inner, k))
+        return out
+
+
+def _warn(plant):
+    plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number += 1
+
+
+def _interrupt(plant):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("action, status, text", [
+    (_warn, "diverged", "MuJoCo warning mjWARN_BADQACC"),
+    (_interrupt, "interrupted", "interrupted by SIGINT at t = 0.0500 s"),
+])
+def test_warning_or_interrupt_stops_the_run_with_partial_results(action, status, text):
+    sc = LIFT.replace({"sim.duration": 1.0})
+    plant = LiftPlant(sc)
+    r = simulate(sc, _Poke(sc, plant, 0.05, action), plant=plant)
+    assert r.status == status and text in r.message
+    assert 0.049 <= r.t[-1] <= 0.06 and len(r.t) == len(r["d_P"]) and np.isfinite(r["d_P"]).all()
+
+
+def test_decimated_log_keeps_exact_disturbances():
+    """log_every > 1: d_P, d_F still come from one control step's differences, equal to the full log's."""
+    sc = LIFT.replace({"sim.duration": 0.5})
+    full, dec = simulate(sc, "endob"), simulate(sc.replace({"sim.log_every": 7}), "endob")
+    assert len(dec.t) == math.ceil(5000 / 7) and dec.sample_dt == pytest.approx(7e-4)
+    for name in ("t", "s_e", "f_e", "e_P", "d_P", "d_F", "d_P_hat", "tau_s"):
+        assert np.array_equal(dec[name], full[name][::7]), name
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_stops_the_cli_cleanly(tmp_path, sig, code):
+    out = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-m", "teleop_mj", "run", "--duration", "60", "--out", str(out),
+                             *NO_ARTIFACTS], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not any(p.name.startswith(".r.partial") for p in tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # well inside the loop
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["stop_signal"] == signal.Signals(sig).name
+    assert 0 < s["samples"] < 600_000 and f"interrupted by {signal.Signals(sig).name}" in err
+    assert "Traceback" not in err
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
