@@ -58,47 +58,35 @@ NONE = Artifacts(figures=False, rerun=False, video=False)
 
 def write_run_artifacts(folder: Path, result, art: Artifacts) -> dict:
     """Figures, recording and video of one run into ``folder``; returns what was made (for summary.json)."""
-    made: dict = {}
-    if art.figures:
-        from teleop_mj import figures
-
-        made["figures"] = [f"figures/{p.name}" for p in figures.write_run_figures(result, folder / "figures")]
-    if art.rerun:
-        made["rerun"] = _recording(folder, art, result)
-    if art.video:
-        from teleop_mj import video
-
-        info = video.render_video(result, folder / "video.mp4", camera=art.camera, width=art.width,
-                                  height=art.height, fps=art.fps)
-        made["video"] = {"file": "video.mp4", **info}
-    elif art.video_skipped:
-        made["video"] = {"skipped": art.video_skipped}
-    return made
+    return _write(folder, result, art, compare=False)
 
 
 def write_compare_artifacts(folder: Path, results: dict, art: Artifacts) -> dict:
     """Overlaid figures, one recording with every controller, a side-by-side video."""
+    return _write(folder, results, art, compare=True) if results else {}
+
+
+def _write(folder: Path, what, art: Artifacts, *, compare: bool) -> dict:
     made: dict = {}
-    if not results:
-        return made
     if art.figures:
         from teleop_mj import figures
 
-        made["figures"] = [f"figures/{p.name}" for p in figures.write_compare_figures(results, folder / "figures")]
+        draw = figures.write_compare_figures if compare else figures.write_run_figures
+        made["figures"] = [f"figures/{p.name}" for p in draw(what, folder / "figures")]
     if art.rerun:
-        made["rerun"] = _recording(folder, art, results, compare=True)
+        made["rerun"] = _recording(folder, art, what, compare=compare)
     if art.video:
         from teleop_mj import video
 
-        info = video.render_side_by_side(results, folder / "video.mp4", camera=art.camera, width=art.width,
-                                          height=art.height, fps=art.fps)
+        render = video.render_side_by_side if compare else video.render_video
+        info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps)
         made["video"] = {"file": "video.mp4", **info}
     elif art.video_skipped:
         made["video"] = {"skipped": art.video_skipped}
     return made
 
 
-def _recording(folder: Path, art: Artifacts, what, *, compare: bool = False) -> dict:
+def _recording(folder: Path, art: Artifacts, what, *, compare: bool) -> dict:
     from teleop_mj import recording
 
     write = recording.write_compare_recording if compare else recording.write_recording

@@ -39,6 +39,7 @@ from array import array
 import numpy as np
 
 from teleop_mj.controller import Controller, Measurement, make_controller
+from teleop_mj.operator import desired_path  # the operator's input, not plant physics
 from teleop_mj.result import LOG_COLUMNS, Result
 
 L_M = L_S = 0.5  # m, distances from the shafts to the contact points (Sect. 4.1)
@@ -54,19 +55,6 @@ class Rig:
     @staticmethod
     def warnings() -> dict[str, int]:
         return {}
-
-
-def desired_path(op, t: float) -> tuple[float, float, float]:
-    """(s_h^r, ds_h^r, dds_h^r) of Sect. 4.1 with A = op.s_ref_amp, T = op.t_turn (paper: 0.2, 5):
-    A (1 - e^-t) for t < T, A (1 - e^(t - 2T)) for T <= t < 2T, 0 afterwards."""
-    A, T = op.s_ref_amp, op.t_turn
-    if t < T:
-        e = A * math.exp(-t)
-        return A - e, e, -e
-    if t < 2.0 * T:
-        e = A * math.exp(t - 2.0 * T)
-        return A - e, -e, -e
-    return 0.0, 0.0, 0.0
 
 
 class ReferenceModel:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import metrics, operator
-from teleop_mj.reference import L_M, L_S, ReferenceModel, desired_path, simulate_reference
+from teleop_mj.reference import L_M, L_S, ReferenceModel, simulate_reference
 from teleop_mj.result import SIGNALS
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
@@ -48,11 +48,6 @@ def run(model, x, t_end, tau_m=0.0, tau_s=0.0, dt=DT):
 
 
 # ---------------------------------------------------------------- closed forms of the reference alone
-def test_desired_path_is_the_operators():
-    for t in np.linspace(0.0, 10.5, 43):
-        assert desired_path(LIFT.operator, t) == pytest.approx(operator.desired_path(LIFT.operator, t), abs=1e-15)
-
-
 def test_at_rest_with_zero_torques_the_body_stays_on_the_floor():
     sc = LIFT.replace({"operator.s_ref_amp": 0.0, "plant.tau_ext": 0.0, "sim.duration": 1.0})
     r = simulate_reference(sc, Constant())
