@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from teleop_mj.nominal import NominalModel
-from teleop_mj.observer import ENDOB, binomial_gains
+from teleop_mj.observer import ENDOB, binomial_gains, make_observer
 from teleop_mj.params import TSM
 
 METHODS = {
@@ -159,7 +159,7 @@ def make_controller(method: str, scenario, *, l_m: float, l_s: float, dt: float)
     r = {"endob": ob.r, "ndob": 1, "baseline": None}[method]
     obs_P = obs_F = None
     if r is not None:
-        obs_P = ENDOB(binomial_gains(r, ob.o_P), dt)
-        obs_F = ENDOB(binomial_gains(r, ob.o_F), dt)
+        obs_P = make_observer(binomial_gains(r, ob.o_P), dt)
+        obs_F = make_observer(binomial_gains(r, ob.o_F), dt)
     return BilateralTSM(name=method, model=model, tsm=scenario.tsm, tau_max=scenario.teleop.tau_max, dt=dt,
                         observer_P=obs_P, observer_F=obs_F)

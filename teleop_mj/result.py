@@ -83,7 +83,8 @@ class Result:
         if rows.shape[1] == len(LOG_COLUMNS):  # rows of every control step: the next values are the next row's
             for name in NEXT_COLUMNS:
                 x = raw[name.removesuffix("_next")]
-                raw[name] = np.append(x[1:], x[-1:])
+                # the last sample has no next row: extrapolate, so its difference repeats the one before
+                raw[name] = np.append(x[1:], 2 * x[-1:] - x[-2:-1] if len(x) > 1 else x[-1:])
         control_dt = scenario.sim.dt * scenario.sim.steps_per_control
         if rows.shape[1] not in (len(LOG_COLUMNS), len(LOG_COLUMNS) + len(NEXT_COLUMNS)):
             raise ValueError(f"log rows have {rows.shape[1]} columns: expected LOG_COLUMNS (+ NEXT_COLUMNS)")

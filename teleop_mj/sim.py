@@ -3,8 +3,8 @@
 Per physics step: the plant senses state k; every ``control_every`` steps the controller reads a
 Measurement (with the scenario's sensor noise, from the run's seed) and sets the torques, and every
 ``log_every``-th control step one row is logged; the plant integrates to k + 1 with the torques
-held. A logged row also takes the next control step's velocities and forces, so the true lumped
-disturbances (forward differences over one control step) are exact under decimation too.
+held. Under decimation a logged row also takes the next control step's velocities and forces, so
+the true lumped disturbances (forward differences over one control step) stay exact.
 
 The run stops early, keeping what it computed, when the state leaves the rig's range or turns
 non-finite, when MuJoCo warns (status "diverged"), or on KeyboardInterrupt / ``Interrupted``
@@ -79,14 +79,16 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     p, c, st = plant, controller, plant.state
     warn = p.data.warning
     status, message, stop_signal = "ok", "", ""
-    width = len(LOG_COLUMNS) + len(NEXT_COLUMNS)  # a row: LOG_COLUMNS, then the next control step's
+    # decimated rows also carry the next control step's values; undecimated rows have them in the next row
+    decimated = L > 1
+    width = len(LOG_COLUMNS) + (len(NEXT_COLUMNS) if decimated else 0)
     k = j = 0
     wall0 = time.perf_counter()
     try:
         for k in range(n_steps):
             if k % N == 0:
                 j = k // N
-                if len(log) % width:  # close the row logged at the previous control step
+                if decimated and len(log) % width:  # close the row logged at the previous control step
                     extend((st.dq_m, st.dq_s, st.f_h, st.f_e))
                 if noisy:
                     if j % NOISE_BLOCK == 0:

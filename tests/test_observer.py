@@ -119,3 +119,22 @@ def test_bad_observer_raises(gains, dt, match):
 def test_bad_binomial_gains_raise(r, o, match):
     with pytest.raises(ValueError, match=match):
         binomial_gains(r, o)
+
+
+@pytest.mark.parametrize("r", [1, 2, 3])
+def test_unrolled_observer_matches_the_generic_one(r):
+    """ENDOB3 (the control loop's fast path) against the generic list implementation, step by step."""
+    from teleop_mj.observer import ENDOB3, make_observer
+
+    gains = binomial_gains(r, 150.0)
+    fast, slow = make_observer(gains, DT), ENDOB(gains, DT)
+    assert isinstance(fast, ENDOB3)
+    rng = np.random.default_rng(r)
+    fast.reset(0.3), slow.reset(0.3)
+    for y, v in rng.normal(size=(3000, 2)):
+        assert fast.estimate(y) == pytest.approx(slow.estimate(y), rel=1e-12, abs=1e-12)
+        fast.update(v), slow.update(v)
+    np.testing.assert_allclose(fast.z, slow.z, rtol=1e-12)
+    assert len(fast.z) == r and len(fast.eps) == r
+    assert isinstance(make_observer(binomial_gains(4, 10.0), DT), ENDOB) and not isinstance(
+        make_observer(binomial_gains(4, 10.0), DT), ENDOB3)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from teleop_mj import metrics, operator
+from teleop_mj import metrics
 from teleop_mj.reference import L_M, L_S, ReferenceModel, simulate_reference
 from teleop_mj.result import SIGNALS
 from teleop_mj.scenario import preset
