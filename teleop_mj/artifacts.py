@@ -13,6 +13,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from teleop_mj.errors import VideoError
+
 
 @dataclass(frozen=True)
 class Artifacts:
@@ -31,10 +33,11 @@ class Artifacts:
     spawn: bool = False
     connect: str | None = None
 
-    def checked(self) -> "Artifacts":
+    def checked(self, gl_error: str = "") -> "Artifacts":
         """Validate the options and find a GL backend; a copy with the video off if none (unless required).
 
-        Raises ValueError for bad options and video.VideoError when a required video cannot be made.
+        ``gl_error``: the user's MUJOCO_GL was found unusable before MuJoCo was imported.
+        Raises ValueError for bad options and VideoError when a required video cannot be made.
         """
         if not (isinstance(self.log_hz, (int, float)) and math.isfinite(self.log_hz) and self.log_hz > 0):
             raise ValueError(f"--log-hz {self.log_hz!r}: must be a positive number of samples per second")
@@ -44,8 +47,10 @@ class Artifacts:
 
         video.check_video_options(width=self.width, height=self.height, fps=self.fps, camera=self.camera)
         try:
+            if gl_error:
+                raise VideoError(gl_error)
             video.select_backend()
-        except video.VideoError as exc:
+        except VideoError as exc:
             if self.video_required:
                 raise
             print(f"teleop-mj: warning: no video: {exc}", file=sys.stderr)

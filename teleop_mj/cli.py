@@ -16,12 +16,37 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from teleop_mj import runner, scenario as scenario_mod
+from teleop_mj import scenario as scenario_mod
 from teleop_mj.artifacts import Artifacts
 from teleop_mj.controller import METHODS
+from teleop_mj.errors import Interrupted, VideoError
 from teleop_mj.output import check_out
-from teleop_mj.sim import Interrupted
-from teleop_mj.video import VideoError
+
+# why MUJOCO_GL as the user set it could not be used (MuJoCo was then imported without it), or ""
+_gl_error = ""
+
+
+def _import_mujoco() -> None:
+    """Import MuJoCo; if the user's MUJOCO_GL breaks that import, drop it and remember why.
+
+    MuJoCo binds its OpenGL backend at import: an unusable MUJOCO_GL (osmesa without libOSMesa, a
+    typo) makes `import mujoco` itself fail. The simulation needs no OpenGL, so the run goes on and
+    only the video is lost: a warning, or exit 3 with --video.
+    """
+    global _gl_error
+    import os
+
+    try:
+        import mujoco  # noqa: F401
+    except (ImportError, AttributeError, RuntimeError) as exc:
+        gl = os.environ.pop("MUJOCO_GL", None)
+        if gl is None:
+            raise
+        _gl_error = (f"MUJOCO_GL={gl} does not work ({type(exc).__name__}: {exc}): install its library"
+                     " (e.g. apt-get install libosmesa6 for osmesa) or unset MUJOCO_GL to let teleop-mj pick EGL")
+        for name in [m for m in sys.modules if m.split(".")[0] in ("mujoco", "OpenGL")]:
+            del sys.modules[name]
+        import mujoco  # noqa: F401,F811
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_VIDEO, EXIT_DIVERGED = 0, 2, 3, 4
 EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
@@ -95,7 +120,7 @@ def resolve_artifacts(args) -> Artifacts:
         raise BadInput("--video and --no-video contradict each other: give one")
     return Artifacts(figures=not args.no_figures, rerun=not args.no_rerun, video=not args.no_video,
                      video_required=args.video, camera=args.camera, width=args.width, height=args.height,
-                     fps=args.fps, log_hz=args.log_hz, spawn=args.spawn, connect=args.connect).checked()
+                     fps=args.fps, log_hz=args.log_hz, spawn=args.spawn, connect=args.connect).checked(_gl_error)
 
 
 def resolve_scenario(args) -> scenario_mod.Scenario:
@@ -131,11 +156,15 @@ def _default_out(scenario_name: str, what: str) -> Path:
 
 
 def _print_summary(summaries: dict[str, dict], out: Path) -> None:
+    from teleop_mj import runner
+
     print(runner.table(summaries))
     print(f"results: {out}")
 
 
 def cmd_run(args, argv) -> int:
+    from teleop_mj import runner
+
     sc = resolve_scenario(args)
     out = args.out or _default_out(sc.name, args.controller)
     check_out(out, force=args.force)
@@ -150,6 +179,8 @@ def cmd_run(args, argv) -> int:
 
 
 def cmd_compare(args, argv) -> int:
+    from teleop_mj import runner
+
     sc = resolve_scenario(args)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in METHODS]
@@ -198,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "scenarios":
             print(scenario_mod.describe())
             return EXIT_OK
+        _import_mujoco()
         return {"run": cmd_run, "compare": cmd_compare}[args.command](args, argv)
     except (BadInput, ValueError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)

@@ -7,6 +7,7 @@ the folder layout the README documents.
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import os
 import platform
 import shutil
@@ -24,7 +25,8 @@ from teleop_mj import metrics
 from teleop_mj.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
 from teleop_mj.output import Staging, write_json
 from teleop_mj.result import Result
-from teleop_mj.sim import Interrupted, simulate
+from teleop_mj.errors import Interrupted
+from teleop_mj.sim import simulate
 
 
 def versions() -> dict[str, str]:
@@ -138,7 +140,10 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
         summaries: dict[str, dict] = {}
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
-        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+        # spawn, not fork: a forked child can inherit a lock held by a thread of the parent (rerun's,
+        # an encoder pipe's) and hang; spawned workers import teleop_mj afresh (~1 s)
+        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
             pending = {pool.submit(_run_in_worker, job) for job in jobs}
             while pending:
                 try:

@@ -20,19 +20,12 @@ from typing import Callable
 import numpy as np
 
 from teleop_mj.controller import Controller, Measurement, make_controller
+from teleop_mj.errors import Interrupted
 from teleop_mj.plant import RANGE, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
 
 NOISE_BLOCK = 4096  # control steps of sensor noise drawn at a time (memory stays flat on long runs)
 WARNING_CHECK = 100  # physics steps between looks at MuJoCo's warning counters
-
-
-class Interrupted(Exception):
-    """Raised (e.g. by a SIGTERM handler) to stop a run cleanly."""
-
-    def __init__(self, signal_name: str = "SIGINT"):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
 
 
 class Diverged(Exception):

@@ -33,6 +33,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from teleop_mj.errors import VideoError
 from teleop_mj.plant import JOINTS, scene_path
 
 MAX_FPS = 240.0
@@ -58,10 +59,6 @@ print("ok")
 _LIBRARY = {"egl": "EGL", "osmesa": "OSMesa"}  # what PyOpenGL loads for these platforms
 
 _backend_cache: dict[str, str | VideoError] = {}  # MUJOCO_GL as found -> backend or the failure
-
-
-class VideoError(Exception):
-    """No OpenGL backend works (the message says what to install), or rendering failed."""
 
 
 # ----------------------------------------------------------------------------- backend
