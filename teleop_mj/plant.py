@@ -112,6 +112,10 @@ class LiftPlant:
         p, n = scenario.plant, scenario.nominal
         self._a_m = (n.a_mn, n.a_mn * p.da_m, self._link_m)
         self._a_s = (n.a_sn, n.a_sn * p.da_s, self._link_s)
+        c, op = scenario.contact, scenario.operator
+        self._operator = op
+        self._terms = (c.K_h, c.D_h, c.K_e, c.D_e, p.tau_ext, n.b_mn_q, n.b_mn_dq, p.db_m, n.g_mn, p.dg_m,
+                       n.b_sn_q, n.b_sn_dq, p.db_s, n.g_sn, p.dg_s, op.M_h, op.k_h, op.b_h, op.lambda_h - 1.0)
         self.state = Measurement()
         self.reset()
 
@@ -161,36 +165,36 @@ class LiftPlant:
          gap_h, h1x, h1y, h1z, h2x, h2y, h2z,
          gap_e, e1x, e1y, e1z, e2x, e2y, e2z) = self._sensordata.tolist()
         s_e -= self.s_e0
-        c = self.scenario.contact
+        (K_h, D_h, K_e, D_e, tau_ext0, b_mq, b_mdq, db_m, g_mn, dg_m, b_sq, b_sdq, db_s, g_sn, dg_s,
+         M_h, k_h, b_h, lambda_h1) = self._terms
         st = self.state
         if self.ideal:
             f_h, gen_m, gen_h, st.contact_h = _ideal_pair(s_h - self.l_m * q_m, ds_h - self.l_m * dq_m,
-                                                          c.K_h, c.D_h, self.l_m, -1.0)
+                                                          K_h, D_h, self.l_m, -1.0)
             f_e, gen_s, gen_e, st.contact_e = _ideal_pair(self.l_s * q_s - s_e, self.l_s * dq_s - ds_e,
-                                                          c.K_e, c.D_e, self.l_s, 1.0)
+                                                          K_e, D_e, self.l_s, 1.0)
         else:
             # hand pad (geom1) pushes the master tip (geom2); slave tip (geom1) pushes the body (geom2)
             self.normal_h = n_h = _normal(gap_h, h2x - h1x, h2y - h1y, h2z - h1z, self.normal_h)
             self.normal_e = n_e = _normal(gap_e, e2x - e1x, e2y - e1y, e2z - e1z, self.normal_e)
             P_h, gen_m, gen_h, st.contact_h = _geometric_pair(
                 self.gap0_h - gap_h, n_h, 0.5 * (h1x + h2x), 0.5 * (h1y + h2y), 0.5 * (h1z + h2z),
-                self.pivot_m, dq_m, ds_h, c.K_h, c.D_h, 1.0)
+                self.pivot_m, dq_m, ds_h, K_h, D_h, 1.0)
             P_e, gen_s, gen_e, st.contact_e = _geometric_pair(
                 self.gap0_e - gap_e, n_e, 0.5 * (e1x + e2x), 0.5 * (e1y + e2y), 0.5 * (e1z + e2z),
-                self.pivot_s, dq_s, ds_e, c.K_e, c.D_e, -1.0)
+                self.pivot_s, dq_s, ds_e, K_e, D_e, -1.0)
             f_h, f_e = -P_h, P_e
 
         t = self.t
-        p, n, op = self.scenario.plant, self.scenario.nominal, self.scenario.operator
         sin_pi_t, cos_pi_t = math.sin(math.pi * t), self._cos_pi_t
-        tau_ext = p.tau_ext * 2.0 * sin_pi_t * cos_pi_t  # tau_ext sin(2 pi t)
-        b_m = (n.b_mn_q * q_m + n.b_mn_dq * dq_m) * (1.0 + p.db_m * sin_pi_t)
-        g_m = n.g_mn * (1.0 + p.dg_m * math.sin(q_m))
-        b_s = (n.b_sn_q * q_s + n.b_sn_dq * dq_s) * (1.0 + p.db_s * (2.0 * cos_pi_t * cos_pi_t - 1.0))  # cos(2 pi t)
-        g_s = n.g_sn * (1.0 + p.dg_s * math.sin(q_s))
+        tau_ext = tau_ext0 * 2.0 * sin_pi_t * cos_pi_t  # tau_ext sin(2 pi t)
+        b_m = (b_mq * q_m + b_mdq * dq_m) * (1.0 + db_m * sin_pi_t)
+        g_m = g_mn * (1.0 + dg_m * math.sin(q_m))
+        b_s = (b_sq * q_s + b_sdq * dq_s) * (1.0 + db_s * (2.0 * cos_pi_t * cos_pi_t - 1.0))  # cos(2 pi t)
+        g_s = g_sn * (1.0 + dg_s * math.sin(q_s))
         # operator, eq. (4): the muscles add (lambda_h - 1) f_h to the impedance; the contact adds f_h
-        s_r, ds_r, dds_r = desired_path(op, t)
-        muscle = op.M_h * dds_r + op.k_h * (ds_r - ds_h) + op.b_h * (s_r - s_h) + (op.lambda_h - 1.0) * f_h
+        s_r, ds_r, dds_r = desired_path(self._operator, t)
+        muscle = M_h * dds_r + k_h * (ds_r - ds_h) + b_h * (s_r - s_h) + lambda_h1 * f_h
         # JOINTS order: master_hinge, hand_slide, slave_hinge, body_slide
         self.qfrc = (gen_m - b_m - g_m - tau_ext, gen_h + muscle, gen_s - b_s - g_s - tau_ext, gen_e)
         st.t, st.q_m, st.dq_m, st.q_s, st.dq_s, st.f_h, st.f_e = t, q_m, dq_m, q_s, dq_s, f_h, f_e
