@@ -9,8 +9,8 @@ Measures (best of --repeats, to shrug off a shared machine's noise):
 and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on that run:
 * recording:   write_recording's wall time as a fraction of the simulation's;
 * video:       frames per second of the whole video path (render + overlay + H.264 encode) at 640x480;
-* memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 3 and 12 cycles
-               (30 s and 120 s, logged at 1 kHz), each in a fresh process.
+* memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 1, 3 and 12 cycles
+               (10, 30 and 120 s, logged at 1 kHz), and 3 cycles logged every step, each in a fresh process.
 """
 
 from __future__ import annotations
@@ -29,13 +29,14 @@ from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
 
 
-def _peak_rss_mb(cycles: int) -> float:
-    """Peak RSS of a lift-cycles run in a fresh process (resource.getrusage of the child)."""
-    code = ("import resource, sys, tempfile; from teleop_mj.cli import main; "
+def _peak_rss_mb(cycles: int, log_every: int = 10) -> float:
+    """Peak RSS of a lift-cycles run in a fresh process (VmHWM: ru_maxrss would count the forked parent)."""
+    code = ("import sys, tempfile; from teleop_mj.cli import main; "
             "d = tempfile.mkdtemp(); "
             f"rc = main(['run', '--scenario', 'lift-cycles', '--set', 'operator.cycles={cycles}', "
-            f"'--duration', '{10 * cycles}', '--out', d + '/r', '--quiet', '--no-video', '--no-rerun', '--no-figures']); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
+            f"'--set', 'sim.log_every={log_every}', '--duration', '{10 * cycles}', '--out', d + '/r', '--quiet', "
+            "'--no-video', '--no-rerun', '--no-figures']); "
+            "print([l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]); sys.exit(rc)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return int(proc.stdout.split()[-1]) / 1024
 
@@ -90,8 +91,9 @@ def main(argv=None) -> int:
             vid = video.render_video(short, Path(tmp) / "video.mp4")
             out["video_fps_640x480"] = vid["render_fps"]
     if args.memory:
-        for cycles in (3, 12):
+        for cycles in (1, 3, 12):
             out[f"peak_rss_MB_lift_cycles_{cycles}"] = _peak_rss_mb(cycles)
+        out["peak_rss_MB_lift_cycles_3_undecimated"] = _peak_rss_mb(3, log_every=1)
     out["closed_loop_over_bare"] = out["closed_loop_us"] / out["bare_us"]
     out["plant_over_bare"] = out["plant_us"] / out["bare_us"]
     out["realtime_factor"] = sc.sim.duration / out["run_wall_s"]
