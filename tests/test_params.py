@@ -173,3 +173,20 @@ def test_describe_lists_every_key_and_preset():
     assert len(keys) > 50
     for key in keys:
         assert re.search(rf"^\s+{re.escape(key)}\s", text, re.M), key
+
+
+@pytest.mark.parametrize("over, match", [
+    ({"sim.control_dt": 1e-4, "sim.dt": 3e-5}, "sim.dt = 3e-05 is not a whole fraction of the control period"),
+    ({"sim.control_dt": 5e-5, "sim.dt": 1e-4}, "is not a whole fraction"),
+    ({"sim.control_dt": 2e-4, "sim.control_every": 2}, "give one of the two"),
+    ({"sim.duration": 1e-5}, "must be at least one step"),
+])
+def test_control_period_must_be_a_whole_number_of_steps(over, match):
+    with pytest.raises(ValueError, match=re.escape(match)):
+        LIFT.replace(over)
+
+
+def test_control_period_in_seconds():
+    sc = LIFT.replace({"sim.control_dt": 5e-4, "sim.dt": 5e-5})
+    assert sc.sim.steps_per_control == 10
+    assert LIFT.sim.steps_per_control == 1 and LIFT.replace({"sim.control_every": 3}).sim.steps_per_control == 3

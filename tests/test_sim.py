@@ -118,3 +118,17 @@ def test_controller_every_n_steps_holds_torques():
     assert len(r.t) == 1250 and r.control_dt == pytest.approx(4e-4)
     assert np.allclose(np.diff(r.t), 4e-4)
     assert metrics.compute(r)["e_P_max_after_1s"] is None  # a 0.5 s run has no t >= 1 s window
+
+
+def test_repeated_lift_cycles_have_per_cycle_metrics():
+    """Two operator cycles (20 s, logged at 1 kHz): two lifts, the same per cycle, memory bounded by the log."""
+    r = simulate(preset("lift-cycles").replace({"operator.cycles": 2, "sim.duration": 20.0}), "endob")
+    assert r.status == "ok" and len(r.t) == 20_000 and r.sample_dt == pytest.approx(1e-3)
+    m = metrics.compute(r)
+    assert m["lifts"] == 2 and len(m["cycles"]) == 2
+    c1, c2 = m["cycles"]
+    assert c2["lift_off_s"] - c1["lift_off_s"] == pytest.approx(10.0, abs=2e-3)
+    assert c2["touch_down_s"] - c1["touch_down_s"] == pytest.approx(10.0, abs=2e-3)
+    for c in (c1, c2):
+        assert c["s_e_max_m"] >= 0.15 and c["e_P_max_lifted"] <= 5e-8 and c["e_F_max_lifted"] <= 1e-4
+    assert m["e_P_max_lifted"] == max(c1["e_P_max_lifted"], c2["e_P_max_lifted"])
