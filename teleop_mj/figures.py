@@ -37,7 +37,6 @@ FIGURES: tuple[str, ...] = ("fig4_positions.png", "fig5_position_tracking.png", 
 FLOOR = 1e-14      # log axes plot max(|e|, FLOOR)
 SIZE = (9.0, 6.0)  # in
 DPI = 110
-TURN_T = 5.0       # s, where the desired hand path turns
 ENVELOPE_BINS = 2000  # time bins drawn per curve (min and max of each; about two per pixel column)
 STYLE = {"font.size": 11, "axes.titlesize": 11, "axes.labelsize": 11, "xtick.labelsize": 10,
          "ytick.labelsize": 10, "legend.fontsize": 10, "figure.titlesize": 12}
@@ -150,13 +149,18 @@ def _envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS) -> tuple[
     return t[keep], y[keep]
 
 
+def _turns_in(result) -> np.ndarray:
+    tt = metrics.turns(result)
+    return tt[(tt >= result.t[0]) & (tt <= result.t[-1])]
+
+
 def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compare: bool) -> None:
     """Every curve of ``panel`` for every run, the shading and marks, and a legend of the curves."""
     first = next(iter(results.values()))
     for a, b in _spans(first.t, metrics.windows(first)["lifted"]):
         ax.axvspan(a, b, zorder=0, **SHADE)
-    if first.t[0] <= TURN_T <= first.t[-1]:
-        ax.axvline(TURN_T, zorder=1, **TURN)
+    for turn in _turns_in(first):
+        ax.axvline(turn, zorder=1, **TURN)
     drawn = []
     widths = np.linspace(2.6, 1.0, len(results)) if compare and len(results) > 1 else [1.4]
     for k, (name, r) in enumerate(results.items()):  # wide first, narrower on top: overlaps stay visible
@@ -196,8 +200,10 @@ def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare:
     h = [Line2D([], [], color=colours[n], lw=2.2, label=n) for n in results] if compare else []
     if metrics.windows(first)["lifted"].any():
         h.append(Patch(label="lifted window", **SHADE))
-    if first.t[0] <= TURN_T <= first.t[-1]:
-        h.append(Line2D([], [], label=f"turn of $s_h^r$ (t = {TURN_T:g} s)", **TURN))
+    shown = _turns_in(first)
+    if len(shown):
+        h.append(Line2D([], [], label=f"turn of $s_h^r$ (t = {', '.join(f'{x:g}' for x in shown[:3])}"
+                                      f"{', ...' if len(shown) > 3 else ''} s)", **TURN))
     if any(p.bound for p in panels):
         h.append(Line2D([], [], label="paper's bound", **BOUND))
     if any(p.limit for p in panels):

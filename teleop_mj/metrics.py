@@ -40,7 +40,8 @@ def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
     return out
 
 
-def _turns(result) -> np.ndarray:
+def turns(result) -> np.ndarray:
+    """Times [s] at which the operator's desired path turns back down (t_turn, 3 t_turn, ...)."""
     op = result.scenario.operator
     return op.t_turn * (1 + 2 * np.arange(op.cycles))
 
@@ -54,7 +55,7 @@ def _away_from_turns(t: np.ndarray, turns: np.ndarray) -> np.ndarray:
 
 def windows(result) -> dict[str, np.ndarray]:
     t = result.t
-    away = _away_from_turns(t, _turns(result))
+    away = _away_from_turns(t, turns(result))
     lifted = np.zeros_like(t, dtype=bool)
     for lift_off, touch_down in lifts(t, result["s_e"]):
         end = touch_down if touch_down is not None else t[-1] + WINDOW_MARGIN
