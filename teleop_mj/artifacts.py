@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from teleop_mj.errors import VideoError
+from teleop_mj.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class Artifacts:
     log_hz: float = 1000.0
     spawn: bool = False
     connect: str | None = None
+    show_progress: bool = False  # a bar on stderr while the video renders
 
     def checked(self, gl_error: str = "") -> "Artifacts":
         """Validate the options and find a GL backend; a copy with the video off if none (unless required).
@@ -84,7 +86,9 @@ def _write(folder: Path, what, art: Artifacts, *, compare: bool) -> dict:
         from teleop_mj import video
 
         render = video.render_side_by_side if compare else video.render_video
-        info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps)
+        bar = Progress("video") if art.show_progress else None
+        info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
+                      progress=bar)
         made["video"] = {"file": "video.mp4", **info}
     elif art.video_skipped:
         made["video"] = {"skipped": art.video_skipped}

@@ -9,10 +9,10 @@ what they computed, with that status in summary.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import threading
-import time
 from datetime import datetime
 from pathlib import Path
 
@@ -21,6 +21,7 @@ from teleop_mj.artifacts import Artifacts
 from teleop_mj.controller import METHODS
 from teleop_mj.errors import Interrupted, VideoError
 from teleop_mj.output import check_out
+from teleop_mj.progress import Progress, wanted as progress_wanted
 
 # why MUJOCO_GL as the user set it could not be used (MuJoCo was then imported without it), or ""
 _gl_error = ""
@@ -133,24 +134,6 @@ def resolve_scenario(args) -> scenario_mod.Scenario:
     return sc.replace(overrides)
 
 
-class Progress:
-    """A bar on stderr, only for a terminal."""
-
-    def __init__(self, label: str):
-        self.label = label
-        self.t0 = time.perf_counter()
-
-    def __call__(self, frac: float) -> None:
-        width = 30
-        done = int(frac * width)
-        elapsed = time.perf_counter() - self.t0
-        eta = elapsed * (1 - frac) / frac if frac > 0 else 0.0
-        sys.stderr.write(f"\r{self.label} [{'#' * done}{'.' * (width - done)}] {frac * 100:5.1f}%  eta {eta:4.1f} s")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
 def _default_out(scenario_name: str, what: str) -> Path:
     return Path("runs") / f"{scenario_name}-{what}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
@@ -168,8 +151,8 @@ def cmd_run(args, argv) -> int:
     sc = resolve_scenario(args)
     out = args.out or _default_out(sc.name, args.controller)
     check_out(out, force=args.force)
-    art = resolve_artifacts(args)
-    show = not args.quiet and runner.stderr_is_tty() and sc.sim.duration >= 2.0
+    art = dataclasses.replace(resolve_artifacts(args), show_progress=progress_wanted(args.quiet))
+    show = progress_wanted(args.quiet) and sc.sim.duration >= 2.0
     progress = Progress(f"{sc.name}/{args.controller}") if show else None
     summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
                          command=runner.command_line(argv), art=art, progress=progress)

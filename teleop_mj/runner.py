@@ -12,7 +12,6 @@ import os
 import platform
 import shutil
 import signal
-import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import metadata
 from pathlib import Path
@@ -136,7 +135,7 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
         for c in controllers:
             (tmp / c).mkdir()
             # live viewers take the comparison's one recording, not each run's
-            jobs.append((scenario, c, seed, str(tmp / c), command, dataclasses.replace(art, spawn=False, connect=None)))
+            jobs.append((scenario, c, seed, str(tmp / c), command, dataclasses.replace(art, spawn=False, connect=None, show_progress=False)))
         summaries: dict[str, dict] = {}
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
@@ -191,5 +190,3 @@ def command_line(argv: list[str]) -> str:
     return "teleop-mj " + " ".join(shlex.quote(a) for a in argv) if argv else "teleop-mj"
 
 
-def stderr_is_tty() -> bool:
-    return sys.stderr.isatty()
