@@ -20,7 +20,8 @@ COLUMNS = (("e_P_max_lifted", "max abs e_P lifted [m]"), ("e_P_rms_lifted", "RMS
            ("e_F_max_lifted", "max abs e_F lifted [N]"), ("e_P_max_steady", "max abs e_P steady [m]"),
            ("e_F_max_steady", "max abs e_F steady [N]"), ("lift_off_s", "lift-off [s]"),
            ("touch_down_s", "touch-down [s]"), ("s_e_max_m", "max s_e [m]"), ("f_e_max_N", "max f_e [N]"),
-           ("tau_s_absmax", "max abs tau_s [N m]"), ("saturated_fraction", "saturated"))
+           ("tau_s_absmax", "max abs tau_s [N m]"), ("saturated_fraction", "saturated"),
+           ("e_P_settle_s", "e_P settles [s]"), ("e_F_settle_s", "e_F settles [s]"))
 
 RUNS = [(scn, {}, c) for scn in ("lift", "paper") for c in ("endob", "ndob", "baseline")] + [
     ("lift", {"plant.kinematics": "ideal"}, "endob"),

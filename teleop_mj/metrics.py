@@ -7,6 +7,8 @@ Windows:
 * ``lifted``: from each lift-off + 0.4 s to its touch-down - 0.4 s, leaving out the turns.
   Lift-off and touch-down are s_e crossing 1 mm: MuJoCo's floor is soft, the body rises by its
   tiny sink depth before it truly lifts.
+``e_P_settle_s``, ``e_F_settle_s``: how fast the start transient converges, the time from which
+|e_P| < 5e-8 m (|e_F| < 1e-4 N, the paper's bounds) holds until lift-off (or the first turn).
 A run of several operator cycles (``operator.cycles``) also gets per-cycle metrics.
 """
 
@@ -17,6 +19,7 @@ import math
 import numpy as np
 
 LIFT_THRESHOLD = 1e-3  # m
+E_P_BOUND, E_F_BOUND = 5e-8, 1e-4  # m, N: the paper's convergence bounds (Sect. 4.2)
 WINDOW_MARGIN = 0.4  # s
 TURN_EXCLUSION = 0.3  # s
 
@@ -80,6 +83,9 @@ def compute(result) -> dict:
     for wname, mask in w.items():
         m.update(_errors(result, mask, both, wname))
     m["lifted_window_s"] = float(w["lifted"].sum() * result.sample_dt)
+    end = events[0][0] if events else turns(result)[0] - TURN_EXCLUSION
+    m["e_P_settle_s"] = _settle(t, result["e_P"], E_P_BOUND, end)
+    m["e_F_settle_s"] = _settle(t, result["e_F"], E_F_BOUND, end)
     m["s_e_max_m"] = float(result["s_e"].max())
     m["f_e_max_N"] = float(result["f_e"].max())
     m["f_h_min_N"] = float(result["f_h"].min())
@@ -90,6 +96,19 @@ def compute(result) -> dict:
     if result.scenario.operator.cycles > 1:
         m["cycles"] = _per_cycle(result, w, both)
     return m
+
+
+def _settle(t: np.ndarray, e: np.ndarray, bound: float, end: float) -> float | None:
+    """Settling time of the start transient: from then on |e| < bound until ``end`` (lift-off, or the
+    path's first turn); None if |e| is not below the bound at ``end``."""
+    span = t < end
+    if not span.any():
+        return None
+    above = np.flatnonzero(np.abs(e[span]) >= bound)
+    if above.size == 0:
+        return float(t[0])
+    last = above[-1]
+    return float(t[last + 1]) if last + 1 < span.sum() else None
 
 
 def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str) -> dict:

@@ -132,3 +132,12 @@ def test_repeated_lift_cycles_have_per_cycle_metrics():
     for c in (c1, c2):
         assert c["s_e_max_m"] >= 0.15 and c["e_P_max_lifted"] <= 5e-8 and c["e_F_max_lifted"] <= 1e-4
     assert m["e_P_max_lifted"] == max(c1["e_P_max_lifted"], c2["e_P_max_lifted"])
+
+
+def test_start_transient_settles_with_observers_only(lift_metrics):
+    """The paper's bounds are reached within 0.5 s by both observer methods (ENDOB's e_F about twice as fast
+    as NDOB's, within 0.6x); the baseline never reaches 5e-8 m before lift-off."""
+    e, n, b = (lift_metrics[c] for c in ("endob", "ndob", "baseline"))
+    assert 0 < e["e_P_settle_s"] < 0.5 and 0 < n["e_P_settle_s"] < 0.5
+    assert e["e_F_settle_s"] < 0.6 * n["e_F_settle_s"]
+    assert b["e_P_settle_s"] is None
