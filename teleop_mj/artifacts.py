@@ -13,7 +13,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from teleop_mj.errors import VideoError
+from teleop_mj.errors import VideoError, check_stop
 from teleop_mj.progress import Progress
 
 
@@ -63,32 +63,45 @@ class Artifacts:
 NONE = Artifacts(figures=False, rerun=False, video=False)
 
 
-def write_run_artifacts(folder: Path, result, art: Artifacts) -> dict:
-    """Figures, recording and video of one run into ``folder``; returns what was made (for summary.json)."""
-    return _write(folder, result, art, compare=False)
+def write_run_artifacts(folder: Path, result, art: Artifacts, *, made: dict | None = None) -> dict:
+    """Figures, recording and video of one run into ``folder``; returns what was made (for summary.json).
+
+    ``made`` (optional) is filled as each artifact completes, so a caller that is interrupted
+    (teleop_mj.errors.Interrupted, checked between artifacts and between video frames) knows what exists.
+    """
+    return _write(folder, result, art, compare=False, made={} if made is None else made)
 
 
-def write_compare_artifacts(folder: Path, results: dict, art: Artifacts) -> dict:
+def write_compare_artifacts(folder: Path, results: dict, art: Artifacts, *, made: dict | None = None) -> dict:
     """Overlaid figures, one recording with every controller, a side-by-side video."""
-    return _write(folder, results, art, compare=True) if results else {}
+    made = {} if made is None else made
+    return _write(folder, results, art, compare=True, made=made) if results else made
 
 
-def _write(folder: Path, what, art: Artifacts, *, compare: bool) -> dict:
-    made: dict = {}
+def _write(folder: Path, what, art: Artifacts, *, compare: bool, made: dict) -> dict:
+    check_stop()
     if art.figures:
         from teleop_mj import figures
 
         draw = figures.write_compare_figures if compare else figures.write_run_figures
         made["figures"] = [f"figures/{p.name}" for p in draw(what, folder / "figures")]
+    check_stop()
     if art.rerun:
         made["rerun"] = _recording(folder, art, what, compare=compare)
+    check_stop()
     if art.video:
         from teleop_mj import video
 
         render = video.render_side_by_side if compare else video.render_video
         bar = Progress("video") if art.show_progress else None
+
+        def progress(frac: float) -> None:  # every frame: a stop request ends the video, not the run
+            check_stop()
+            if bar is not None:
+                bar(frac)
+
         info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
-                      progress=bar)
+                      progress=progress)
         made["video"] = {"file": "video.mp4", **info}
     elif art.video_skipped:
         made["video"] = {"skipped": art.video_skipped}

@@ -9,6 +9,7 @@ what they computed, with that status in summary.json.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import signal
 import sys
@@ -19,8 +20,8 @@ from pathlib import Path
 from teleop_mj import scenario as scenario_mod
 from teleop_mj.artifacts import Artifacts
 from teleop_mj.controller import METHODS
-from teleop_mj.errors import Interrupted, VideoError
-from teleop_mj.output import check_out
+from teleop_mj.errors import Interrupted, VideoError, clear_stop, request_stop, stop_requested
+from teleop_mj.output import OutputError, check_out
 from teleop_mj.progress import Progress, wanted as progress_wanted
 
 # why MUJOCO_GL as the user set it could not be used (MuJoCo was then imported without it), or ""
@@ -154,8 +155,9 @@ def cmd_run(args, argv) -> int:
     art = dataclasses.replace(resolve_artifacts(args), show_progress=progress_wanted(args.quiet))
     show = progress_wanted(args.quiet) and sc.sim.duration >= 2.0
     progress = Progress(f"{sc.name}/{args.controller}") if show else None
-    summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
-                         command=runner.command_line(argv), art=art, progress=progress)
+    with _internal_errors():
+        summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
+                             command=runner.command_line(argv), art=art, progress=progress)
     if not args.quiet:
         _print_summary({args.controller: summary}, out)
     return _exit_for([summary])
@@ -179,11 +181,23 @@ def cmd_compare(args, argv) -> int:
         if not args.quiet:
             print(f"{c}: done in {s['wall_s']:.1f} s", file=sys.stderr)
 
-    summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
-                               command=runner.command_line(argv), art=art, on_done=on_done)
+    with _internal_errors():
+        summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
+                                   command=runner.command_line(argv), art=art, on_done=on_done)
     if not args.quiet:
         _print_summary(summaries, out)
     return _exit_for(list(summaries.values()))
+
+
+@contextlib.contextmanager
+def _internal_errors():
+    """Input is checked before a run starts: a ValueError after that is a bug, not bad input (exit 2)."""
+    try:
+        yield
+    except OutputError:  # the --out folder changed while the run went on
+        raise
+    except ValueError as exc:
+        raise RuntimeError(f"internal error: {exc}") from exc
 
 
 def _exit_for(summaries: list[dict]) -> int:
@@ -200,20 +214,21 @@ def _exit_for(summaries: list[dict]) -> int:
     return code
 
 
-def _on_sigterm(signum, frame):
-    raise Interrupted("SIGTERM")
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    clear_stop()
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, request_stop) if main_thread else None
     try:
         args = build_parser().parse_args(argv)
         if args.command == "scenarios":
             print(scenario_mod.describe())
             return EXIT_OK
         _import_mujoco()
-        return {"run": cmd_run, "compare": cmd_compare}[args.command](args, argv)
+        code = {"run": cmd_run, "compare": cmd_compare}[args.command](args, argv)
+        if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
+            return EXIT_INTERRUPTED.get(stop_requested(), 130)
+        return code
     except (BadInput, ValueError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -222,12 +237,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_NO_VIDEO
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
-    except KeyboardInterrupt:
-        print("teleop-mj: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED["SIGINT"]
-    except Interrupted as exc:
-        print(f"teleop-mj: interrupted ({exc.signal_name})", file=sys.stderr)
-        return EXIT_INTERRUPTED.get(exc.signal_name, 130)
+    except (KeyboardInterrupt, Interrupted) as exc:
+        name = getattr(exc, "signal_name", "SIGINT")
+        print(f"teleop-mj: interrupted by {name}; what was saved before is kept", file=sys.stderr)
+        return EXIT_INTERRUPTED.get(name, 130)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

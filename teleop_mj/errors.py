@@ -1,4 +1,6 @@
-"""Exceptions shared across modules, importable without MuJoCo (the CLI imports them first)."""
+"""Exceptions and the stop request, shared across modules, importable without MuJoCo."""
+
+import signal
 
 
 class Interrupted(Exception):
@@ -11,3 +13,27 @@ class Interrupted(Exception):
 
 class VideoError(Exception):
     """No OpenGL backend works (the message says what to install), or rendering failed."""
+
+
+# A signal handler only records the request; the loops check it at safe points and raise
+# Interrupted there (raising inside a handler can land in any code, even a weakref callback).
+_stop = {"signal": ""}
+
+
+def request_stop(signum, frame=None) -> None:
+    """Signal handler: ask the running simulation or artifact to stop cleanly."""
+    _stop["signal"] = signal.Signals(signum).name
+
+
+def stop_requested() -> str:
+    """The name of the signal that asked to stop, or ""."""
+    return _stop["signal"]
+
+
+def check_stop() -> None:
+    if _stop["signal"]:
+        raise Interrupted(_stop["signal"])
+
+
+def clear_stop() -> None:
+    _stop["signal"] = ""

@@ -2,28 +2,44 @@
 
 A run writes into a temporary folder beside DIR (``.DIR.partial-XXXX``) and renames it into place
 when complete; ``summary.json`` is written last. An existing non-empty DIR is an error unless
-``force``, and then it is replaced only once the new results are complete.
+``force``, and then it is replaced only once the new results are complete, and only if it holds
+teleop_mj results (a summary.json or comparison.json): --force never deletes anything else, nor the
+current folder or one of its parents. An interrupted run whose summary.json was written is kept.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
+
+from teleop_mj.errors import Interrupted
 
 
 class OutputError(ValueError):
     """Bad --out: exists and is not empty, is a file, or cannot be written."""
 
 
+RESULT_MARKERS = ("summary.json", "comparison.json")
+
+
 def check_out(out: Path, *, force: bool) -> None:
     """Fail early (before simulating) if ``out`` cannot receive results."""
+    here = Path.cwd().resolve()
+    full = Path(out).resolve()
+    if full == here or full in here.parents:
+        raise OutputError(f"--out {out} is the current folder or one of its parents: give a new folder")
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} is a file: give a folder path")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise OutputError(f"--out {out} exists and is not empty: choose another folder or pass --force to replace it")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise OutputError(f"--out {out} exists and is not empty: choose another folder or pass --force to replace it")
+        if not any((out / m).exists() for m in RESULT_MARKERS):
+            raise OutputError(f"--out {out} is not empty and holds no teleop_mj results (no summary.json or"
+                              " comparison.json): --force replaces only earlier results; choose another folder")
     parent = out.parent if out.parent != Path("") else Path(".")
     probe = parent
     while not probe.exists():
@@ -50,15 +66,29 @@ class Staging:
 
     def __enter__(self) -> Path:
         check_out(self.out, force=self.force)
+        self.out = Path(self.out).resolve()
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-", dir=self.out.parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        self.tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; a result folder is like any other
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         assert self.tmp is not None
-        if exc_type is not None:
+        stopped = exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, Interrupted))
+        saved = any((self.tmp / m).exists() for m in RESULT_MARKERS)
+        if exc_type is not None and not (stopped and saved):
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
+        try:
+            self._commit()
+        except BaseException:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise
+        return False  # an interruption still propagates, after what was saved is in place
+
+    def _commit(self) -> None:
         if self.out.exists():
             check_out(self.out, force=self.force)  # someone filled it meanwhile
             old = self.out.with_name(f".{self.out.name}.replaced")
@@ -68,7 +98,6 @@ class Staging:
             shutil.rmtree(old, ignore_errors=True)
         else:
             self.tmp.rename(self.out)
-        return False
 
 
 def _clean(obj):

@@ -83,6 +83,8 @@ class LiftPlant:
         for name in ("body_foot_left", "body_foot_right"):
             m.geom(name).solref[:] = (scenario.body.floor_timeconst, 1.0)
         self.ideal = scenario.plant.kinematics == "ideal"
+        # the motors' limit is the scenario's (the controller clips to it too): MuJoCo must not clip lower
+        m.actuator_ctrlrange[:] = (-scenario.teleop.tau_max, scenario.teleop.tau_max)
 
         # access by name, checked once; the hot path then unpacks sensordata in this order
         if [int(m.jnt_dofadr[m.joint(j).id]) for j in JOINTS] != list(range(m.nv)):

@@ -12,7 +12,7 @@ import os
 import platform
 import shutil
 import signal
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from importlib import metadata
 from pathlib import Path
 from typing import Callable
@@ -24,7 +24,7 @@ from teleop_mj import metrics
 from teleop_mj.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
 from teleop_mj.output import Staging, write_json
 from teleop_mj.result import Result
-from teleop_mj.errors import Interrupted
+from teleop_mj.errors import Interrupted, check_stop, request_stop
 from teleop_mj.sim import simulate
 
 
@@ -67,10 +67,26 @@ def summarize(result, *, command: str) -> dict:
 
 
 def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> dict:
-    """Write a finished (or stopped) run into ``folder``: timeseries, artifacts, summary.json last."""
+    """Write a finished (or stopped) run into ``folder``: timeseries, summary, artifacts, summary again.
+
+    The summary is written before the artifacts (a stop while rendering keeps the run) and again
+    after, with what they made. A run that was interrupted makes none: the user wants out.
+    """
     result.save_npz(folder / "timeseries.npz")
     summary = summarize(result, command=command)
-    summary["artifacts"] = write_run_artifacts(folder, result, art)
+    summary["artifacts"] = {}
+    write_json(folder / "summary.json", summary)
+    if result.status == "interrupted":
+        summary["artifacts"] = {"skipped": "the run was interrupted"}
+    else:
+        made: dict = {}
+        try:
+            write_run_artifacts(folder, result, art, made=made)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            summary["artifacts"] = {**made, "interrupted": getattr(exc, "signal_name", "SIGINT")}
+            write_json(folder / "summary.json", summary)
+            raise
+        summary["artifacts"] = made
     write_json(folder / "summary.json", summary)
     return summary
 
@@ -85,11 +101,7 @@ def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command
 def _worker_init() -> None:
     # Ctrl-C reaches the whole process group: workers ignore it and stop when the parent sends SIGTERM
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _raise_interrupted)
-
-
-def _raise_interrupted(signum, frame):
-    raise Interrupted(signal.Signals(signum).name)
+    signal.signal(signal.SIGTERM, request_stop)
 
 
 def _run_in_worker(args) -> tuple[str, dict]:
@@ -144,25 +156,22 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
         # an encoder pipe's) and hang; spawned workers import teleop_mj afresh (~1 s)
         with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
-            pending = {pool.submit(_run_in_worker, job) for job in jobs}
-            while pending:
+            queue, running = list(jobs), set()
+            while queue or running:
                 try:
-                    for fut in as_completed(pending):
-                        pending.discard(fut)
-                        if fut.cancelled():
-                            continue
-                        try:
-                            c, s = fut.result()
-                        except Interrupted:  # stopped before its run could save anything
-                            continue
+                    while queue and len(running) < workers and stopped is None:  # submit as workers free up
+                        running.add(pool.submit(_run_in_worker, queue.pop(0)))
+                    done, running = wait(running, timeout=0.2, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        c, s = fut.result()
                         summaries[c] = s
                         if on_done:
                             on_done(c, s)
+                    if stopped is None:
+                        check_stop()
                 except (KeyboardInterrupt, Interrupted) as exc:
                     # stop cleanly: runs not started are dropped, running ones save what they computed
-                    stopped = exc
-                    for fut in pending:
-                        fut.cancel()
+                    stopped, queue = exc, []
                     for proc in list(getattr(pool, "_processes", {}).values()):
                         if proc.is_alive():
                             os.kill(proc.pid, signal.SIGTERM)
@@ -174,9 +183,16 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
                       "status": {c: s["status"] for c, s in summaries.items()},
                       "metrics": {c: s["metrics"] for c, s in summaries.items()},
                       "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
+        write_json(tmp / "comparison.json", comparison)
         if stopped is None:
-            results = {c: Result.load(tmp / c) for c in summaries}
-            comparison["artifacts"] = write_compare_artifacts(tmp, results, art)
+            results = {c: Result.load(tmp / c) for c in summaries if summaries[c]["status"] != "interrupted"}
+            made: dict = {}
+            try:
+                write_compare_artifacts(tmp, results, art, made=made)
+            except (KeyboardInterrupt, Interrupted) as exc:
+                stopped = exc
+                made["interrupted"] = getattr(exc, "signal_name", "SIGINT")
+            comparison["artifacts"] = made
         (tmp / "comparison.md").write_text(
             f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n", encoding="utf-8")
         write_json(tmp / "comparison.json", comparison)

@@ -39,6 +39,17 @@ class Scenario:
     observer: P.Observer = P.Observer()
     sensors: P.Sensors = P.Sensors()
 
+    def __post_init__(self) -> None:
+        """Rules across sections: the Euler-discretised observers must be stable at the control period."""
+        period = self.sim.dt * self.sim.steps_per_control
+        for key in ("o_P", "o_F"):
+            o = getattr(self.observer, key)
+            if not o * period < 2.0:
+                raise ValueError(
+                    f"observer.{key} = {o:g} rad/s with a control period of {period:g} s (sim.dt x"
+                    f" sim.control_every, or sim.control_dt): the Euler-discretised observer is unstable;"
+                    f" need observer.{key} x control period < 2 (at most {2.0 / o:g} s)")
+
     def to_dict(self) -> dict[str, Any]:
         """Fully resolved parameters, section by section (for summary.json)."""
         out: dict[str, Any] = {"name": self.name}

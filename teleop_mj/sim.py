@@ -7,8 +7,9 @@ held. Under decimation a logged row also takes the next control step's velocitie
 the true lumped disturbances (forward differences over one control step) stay exact.
 
 The run stops early, keeping what it computed, when the state leaves the rig's range or turns
-non-finite, when MuJoCo warns (status "diverged"), or on KeyboardInterrupt / ``Interrupted``
-(status "interrupted").
+non-finite, when MuJoCo warns (status "diverged"), or on KeyboardInterrupt or a stop request
+(teleop_mj.errors.request_stop, e.g. SIGTERM; status "interrupted"), checked every 10 ms of
+simulated time.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from teleop_mj.controller import Controller, Measurement, make_controller
-from teleop_mj.errors import Interrupted
+from teleop_mj.errors import Interrupted, check_stop
 from teleop_mj.plant import RANGE, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
 
@@ -103,6 +104,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
                             c.saturated))
             p.advance(tau_m, tau_s)
             if k % WARNING_CHECK == 0:
+                check_stop()
                 if warn.number.any():
                     name, count = next(iter(p.warnings().items()))
                     raise Diverged(p.t, f"MuJoCo warning {name}", count,

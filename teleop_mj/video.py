@@ -310,7 +310,8 @@ class _Scene:
 
 
 def _frame_times(results, fps: float) -> np.ndarray:
-    duration = max(float(r.scenario.sim.duration) for r in results)
+    # the simulated time: the scenario's duration, or less for a run that stopped early (diverged)
+    duration = max(min(float(r.scenario.sim.duration), r.steps * r.scenario.sim.dt) for r in results)
     return np.arange(max(1, int(round(duration * fps)))) / fps
 
 

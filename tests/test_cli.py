@@ -63,10 +63,28 @@ def test_existing_out_is_never_overwritten_without_force(tmp_path, capsys):
     (out / "mine.txt").write_text("precious")
     code, _, err = run_cli(capsys, "run", "--out", str(out), *SHORT)
     assert code == 2 and "exists and is not empty" in one_line_error(err) and "--force" in err
+    # --force replaces earlier results only, never a folder of anything else
+    code, _, err = run_cli(capsys, "run", "--out", str(out), "--force", *SHORT)
+    assert code == 2 and "holds no teleop_mj results" in one_line_error(err)
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
-    assert main(["run", "--out", str(out), "--force", *SHORT]) == 0
+    (out / "mine.txt").unlink()
+    assert main(["run", "--out", str(out), "--seed", "1", *SHORT]) == 0
+    first = json.loads((out / "summary.json").read_text())
+    assert main(["run", "--out", str(out), "--force", "--seed", "2", *SHORT]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert json.loads((out / "summary.json").read_text())["seed"] == 2 != first["seed"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folders left
+    assert oct(out.stat().st_mode & 0o777) != oct(0o700)  # a result folder, not a private temp dir
+
+
+@pytest.mark.parametrize("where", [".", ".."])
+def test_out_is_never_the_current_folder_or_a_parent(tmp_path, capsys, monkeypatch, where):
+    (tmp_path / "sub").mkdir()
+    monkeypatch.chdir(tmp_path / "sub")
+    (tmp_path / "sub" / "summary.json").write_text("{}")
+    code, _, err = run_cli(capsys, "run", "--out", where, "--force", *SHORT)
+    assert code == 2 and "is the current folder or one of its parents" in one_line_error(err)
+    assert (tmp_path / "sub" / "summary.json").exists()
 
 
 def test_an_empty_existing_out_is_fine(tmp_path, capsys):

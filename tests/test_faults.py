@@ -110,3 +110,48 @@ def test_signal_stops_the_cli_cleanly(tmp_path, sig, code):
     assert 0 < s["samples"] < 600_000 and f"interrupted by {signal.Signals(sig).name}" in err
     assert "Traceback" not in err
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def _wait_for(predicate, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert predicate(), "timed out"
+
+
+def test_ctrl_c_while_rendering_keeps_the_finished_run(tmp_path):
+    """The simulation is done and its summary written when the video starts: Ctrl-C keeps them."""
+    out = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-m", "teleop_mj", "run", "--duration", "3", "--out", str(out),
+                             "--no-rerun", "--no-figures", "--quiet"], stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: any((p / "summary.json").exists() for p in tmp_path.glob(".r.partial-*")))
+    time.sleep(1.0)  # rendering
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["samples"] == 30_000
+    assert s["artifacts"]["interrupted"] == "SIGINT" and "video" not in s["artifacts"]
+    assert not list(out.glob("*.mp4")) and "Traceback" not in err
+
+
+def test_sigterm_stops_a_comparison_quickly_and_keeps_what_ran(tmp_path):
+    out = tmp_path / "c"
+    t0 = time.monotonic()
+    # the operator keeps lifting (6 cycles): alone, the levers drift away once the hand lets go at 9.9 s
+    proc = subprocess.Popen([sys.executable, "-m", "teleop_mj", "compare", "--duration", "60", "--out", str(out),
+                             "--set", "operator.cycles=6",
+                             *NO_ARTIFACTS], stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: any(tmp_path.glob(".c.partial-*")))
+    time.sleep(4.0)  # both workers spawned and simulating
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert time.monotonic() - sent < 15 and time.monotonic() - t0 < 60
+    comp = json.loads((out / "comparison.json").read_text())
+    assert set(comp["status"].values()) == {"interrupted"} and "baseline" not in comp["status"]
+    for c in comp["status"]:
+        s = json.loads((out / c / "summary.json").read_text())
+        assert s["status"] == "interrupted" and 0 < s["samples"] < 600_000
+    assert not (out / "baseline").exists() and "Traceback" not in err

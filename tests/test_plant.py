@@ -163,3 +163,12 @@ def test_gravity_compensation_holds_free_levers():
     for _ in range(2000):
         mujoco.mj_step(m, d)
     assert np.abs(d.qpos[:3]).max() < 1e-12
+
+
+@pytest.mark.parametrize("tau_max", [200.0, 1000.0])
+def test_the_motor_limit_is_the_scenarios(tau_max):
+    """MuJoCo applies exactly the torque the controller logged, up to teleop.tau_max (not the MJCF's 500)."""
+    p = LiftPlant(STILL.replace({"teleop.tau_max": tau_max}))
+    assert p.model.actuator_ctrlrange.tolist() == [[-tau_max, tau_max]] * 2
+    p.advance(0.0, 0.9 * tau_max)
+    assert p.data.actuator_force[1] == pytest.approx(0.9 * tau_max)
