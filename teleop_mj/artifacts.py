@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from teleop_mj.errors import VideoError, check_stop
+from teleop_mj.errors import Interrupted, VideoError, check_stop
 from teleop_mj.progress import Progress
 
 
@@ -43,6 +44,11 @@ class Artifacts:
         """
         if not (isinstance(self.log_hz, (int, float)) and math.isfinite(self.log_hz) and self.log_hz > 0):
             raise ValueError(f"--log-hz {self.log_hz!r}: must be a positive number of samples per second")
+        if (self.spawn or self.connect) and not self.rerun:
+            raise ValueError("--spawn and --connect stream the Rerun recording: drop --no-rerun")
+        if self.connect is not None and not re.fullmatch(r"rerun(\+https?)?://[^/\s]+(/proxy)?/?", self.connect):
+            raise ValueError(f"--connect {self.connect!r}: expected a Rerun Viewer URL like"
+                             " rerun+http://127.0.0.1:9876/proxy")
         if not self.video:
             return self
         from teleop_mj import video
@@ -79,33 +85,52 @@ def write_compare_artifacts(folder: Path, results: dict, art: Artifacts, *, made
 
 
 def _write(folder: Path, what, art: Artifacts, *, compare: bool, made: dict) -> dict:
-    check_stop()
     if art.figures:
-        from teleop_mj import figures
-
-        draw = figures.write_compare_figures if compare else figures.write_run_figures
-        made["figures"] = [f"figures/{p.name}" for p in draw(what, folder / "figures")]
-    check_stop()
+        made["figures"] = _attempt("figures", lambda: _figures(folder, what, compare))
     if art.rerun:
-        made["rerun"] = _recording(folder, art, what, compare=compare)
-    check_stop()
+        made["rerun"] = _attempt("recording", lambda: _recording(folder, art, what, compare=compare))
     if art.video:
-        from teleop_mj import video
-
-        render = video.render_side_by_side if compare else video.render_video
-        bar = Progress("video") if art.show_progress else None
-
-        def progress(frac: float) -> None:  # every frame: a stop request ends the video, not the run
-            check_stop()
-            if bar is not None:
-                bar(frac)
-
-        info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
-                      progress=progress)
-        made["video"] = {"file": "video.mp4", **info}
+        made["video"] = _attempt("video", lambda: _video(folder, what, art, compare), required=art.video_required)
     elif art.video_skipped:
         made["video"] = {"skipped": art.video_skipped}
     return made
+
+
+def _attempt(what: str, make, *, required: bool = False):
+    """Make one artifact; a failure costs that artifact (a warning, noted in the summary), not the run."""
+    check_stop()
+    try:
+        return make()
+    except (KeyboardInterrupt, Interrupted):
+        raise
+    except Exception as exc:
+        if required:
+            raise VideoError(f"rendering failed: {type(exc).__name__}: {exc}") from exc
+        print(f"teleop-mj: warning: no {what}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def _figures(folder: Path, what, compare: bool) -> list[str]:
+    from teleop_mj import figures
+
+    draw = figures.write_compare_figures if compare else figures.write_run_figures
+    return [f"figures/{p.name}" for p in draw(what, folder / "figures")]
+
+
+def _video(folder: Path, what, art: Artifacts, compare: bool) -> dict:
+    from teleop_mj import video
+
+    render = video.render_side_by_side if compare else video.render_video
+    bar = Progress("video") if art.show_progress else None
+
+    def progress(frac: float) -> None:  # every frame: a stop request ends the video, not the run
+        check_stop()
+        if bar is not None:
+            bar(frac)
+
+    info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
+                  progress=progress)
+    return {"file": "video.mp4", **info}
 
 
 def _recording(folder: Path, art: Artifacts, what, *, compare: bool) -> dict:

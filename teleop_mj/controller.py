@@ -5,7 +5,8 @@ This module never imports mujoco. A controller is any object with
     reset() -> None
     step(m: Measurement) -> (tau_m, tau_s)      # motor torques [N m], already within limits
 
-and, for logging, the attributes in ``LOGGED`` (its inspectable state after the latest step).
+and, for logging, the attributes in ``LOGGED`` (its inspectable state after the latest step);
+teleop_mj.sim checks them before a run starts.
 ``make_controller`` builds the three named methods of the paper.
 """
 
@@ -24,8 +25,8 @@ METHODS = {
     "baseline": "continuous TSM without observer (d_hat = 0): the paper's baseline",
 }
 
-# Controller state logged every step (read as attributes after ``step``)
-LOGGED = ("e_P", "de_P", "e_F", "u_P", "u_F", "d_P_hat", "d_F_hat", "saturated")
+# Controller state the loop logs every step (read as attributes after ``step``)
+LOGGED = ("u_P", "u_F", "d_P_hat", "d_F_hat", "saturated")
 
 
 @dataclass(slots=True)
@@ -45,6 +46,11 @@ class Measurement:
 
 class Controller(Protocol):
     name: str
+    u_P: float  # virtual position input [m/s^2], eq. (27)
+    u_F: float  # virtual force input [N/s], eq. (28)
+    d_P_hat: float
+    d_F_hat: float
+    saturated: float  # 1.0 when the torques were clipped this step
 
     def reset(self) -> None: ...
 
@@ -59,13 +65,12 @@ class BilateralTSM:
     the virtual inputs that the saturated torques actually produce (eqs. 11, 13 on clipped torques).
     """
 
-    def __init__(self, *, name: str, model: NominalModel, tsm: TSM, tau_max: float, dt: float,
+    def __init__(self, *, name: str, model: NominalModel, tsm: TSM, tau_max: float,
                  observer_P: ENDOB | None, observer_F: ENDOB | None):
         self.name = name
         self.model = model
         self.tsm = tsm
         self.tau_max = tau_max
-        self.dt = dt
         self.observer_P = observer_P
         self.observer_F = observer_F
         self.reset()
@@ -161,5 +166,5 @@ def make_controller(method: str, scenario, *, l_m: float, l_s: float, dt: float)
     if r is not None:
         obs_P = make_observer(binomial_gains(r, ob.o_P), dt)
         obs_F = make_observer(binomial_gains(r, ob.o_F), dt)
-    return BilateralTSM(name=method, model=model, tsm=scenario.tsm, tau_max=scenario.teleop.tau_max, dt=dt,
+    return BilateralTSM(name=method, model=model, tsm=scenario.tsm, tau_max=scenario.teleop.tau_max,
                         observer_P=obs_P, observer_F=obs_F)

@@ -186,7 +186,8 @@ def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compar
         beta = first.scenario.teleop.beta
         ax.secondary_yaxis("right", functions=(lambda x: -beta * x, lambda y: -y / beta)).set_ylabel(r"$f_h$ [N]")
     ax.set_ylabel(panel.ylabel)
-    ax.set_xlim(first.t[0], first.t[-1])
+    if first.t[-1] > first.t[0]:
+        ax.set_xlim(first.t[0], first.t[-1])
     ax.grid(True, color="0.93", lw=0.6)
     if len(panel.curves) > 1:
         ax.legend(handles=[Line2D([], [], color="0.3" if compare else CURVE_COLOURS[i % len(CURVE_COLOURS)],

@@ -93,6 +93,7 @@ def compute(result) -> dict:
         m[f"{tau}_absmax"] = float(np.abs(result[tau]).max())
         m[f"{tau}_total_variation"] = float(np.abs(np.diff(result[tau])).sum())
     m["saturated_fraction"] = float(result["saturated"].mean())
+    m.update(result.loop_stats)  # every control step's, where the log is decimated
     if result.scenario.operator.cycles > 1:
         m["cycles"] = _per_cycle(result, w, both)
     return m

@@ -6,7 +6,7 @@ yields to the force it feels. The hand's total force is therefore
     M_h dds_h = M_h dds_h^r + k_h (ds_h^r - ds_h) + b_h (s_h^r - s_h) + lambda_h f_h
 
 of which the contact itself supplies f_h (f_h <= 0 while pressing: the master pushes the hand
-down); the muscles supply the rest, ``muscle_force``.
+down); the muscles supply the rest (teleop_mj.plant applies it on the hand's slide).
 """
 
 from __future__ import annotations
@@ -32,9 +32,3 @@ def desired_path(op: Operator, t: float) -> tuple[float, float, float]:
         e = A * math.exp(t - 2 * T)
         return A - e, -e, -e
     return 0.0, 0.0, 0.0
-
-
-def muscle_force(op: Operator, t: float, s_h: float, ds_h: float, f_h: float) -> float:
-    """Force [N] the operator's muscles put on the hand so that, with the contact's f_h, eq. (4) holds."""
-    s_r, ds_r, dds_r = desired_path(op, t)
-    return op.M_h * dds_r + op.k_h * (ds_r - ds_h) + op.b_h * (s_r - s_h) + (op.lambda_h - 1.0) * f_h

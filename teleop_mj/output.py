@@ -4,7 +4,8 @@ A run writes into a temporary folder beside DIR (``.DIR.partial-XXXX``) and rena
 when complete; ``summary.json`` is written last. An existing non-empty DIR is an error unless
 ``force``, and then it is replaced only once the new results are complete, and only if it holds
 teleop_mj results (a summary.json or comparison.json): --force never deletes anything else, nor the
-current folder or one of its parents. An interrupted run whose summary.json was written is kept.
+current folder or one of its parents. A run whose summary.json was written is kept even when
+something after it (an artifact, an interruption) stops the command.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from teleop_mj.errors import Interrupted
 
 
 class OutputError(ValueError):
@@ -76,9 +76,9 @@ class Staging:
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         assert self.tmp is not None
-        stopped = exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, Interrupted))
+        # keep what was saved (a summary.json exists: the run is complete or honestly marked as not)
         saved = any((self.tmp / m).exists() for m in RESULT_MARKERS)
-        if exc_type is not None and not (stopped and saved):
+        if exc_type is not None and not saved:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
         try:
@@ -86,7 +86,7 @@ class Staging:
         except BaseException:
             shutil.rmtree(self.tmp, ignore_errors=True)
             raise
-        return False  # an interruption still propagates, after what was saved is in place
+        return False  # an exception (an interruption) still propagates, after what was saved is in place
 
     def _commit(self) -> None:
         if self.out.exists():

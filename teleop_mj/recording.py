@@ -282,7 +282,7 @@ class _Sinks:
         finally:
             self.rec.disconnect()  # closes the file (writes its footer) and the gRPC connections
         if error is not None and exc_type is None:
-            raise ConnectionError(f"recording saved to {self.path}, but streaming to "
+            raise ConnectionError(f"recording saved to {self.path.name}, but streaming to "
                                   f"{', '.join(self.names[1:])} failed: {error}") from error
 
 

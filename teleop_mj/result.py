@@ -53,6 +53,8 @@ class Result:
     stop_signal: str = ""  # SIGINT or SIGTERM for an interrupted run
     s_e0: float = 0.0  # body_slide qpos at rest: MuJoCo qpos = (q_m, s_h, q_s, s_e + s_e0)
     warnings: dict[str, int] = field(default_factory=dict)
+    # statistics of every control step kept by the loop when the log is decimated (sim.log_every > 1)
+    loop_stats: dict[str, float] = field(default_factory=dict)
 
     @property
     def sample_dt(self) -> float:

@@ -133,7 +133,10 @@ def table(summaries: dict[str, dict]) -> str:
     """Markdown table: one row per metric, one column per controller."""
     names = list(summaries)
     lines = ["| metric | unit | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    lifted = any(summaries[n]["metrics"].get("lift_off_s") is not None for n in names)
     for key, unit in TABLE:
+        if not lifted:  # the body never lifted (e.g. the paper scenario): the steady window instead
+            key = key.replace("_lifted", "_steady")
         lines.append(f"| {key} | {unit} | " + " | ".join(fmt(summaries[n]["metrics"].get(key)) for n in names) + " |")
     lines.append("| realtime_factor | - | " + " | ".join(fmt(summaries[n]["realtime_factor"]) for n in names) + " |")
     return "\n".join(lines)

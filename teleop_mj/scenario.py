@@ -184,7 +184,7 @@ def describe() -> str:
     lines = ["Presets:"]
     for name, (doc, over) in PRESETS.items():
         sets = ", ".join(f"{k} = {v}" for k, v in over.items())
-        lines.append(f"  {name:<8} {doc}  [{sets}]")
+        lines.append(f"  {name:<12} {doc}  [{sets}]")
     lines += ["", "Keys (--set SECTION.KEY=VALUE, or [SECTION] KEY = VALUE in a .toml file):"]
     base = Scenario()
     for section, cls in P.SECTIONS.items():
@@ -192,6 +192,7 @@ def describe() -> str:
             default = getattr(getattr(base, section), f.name)
             choices = f.metadata.get("choices")
             extra = f" (one of {', '.join(choices)})" if choices else ""
-            lines.append(f"  {section + '.' + f.name:<24} {f.metadata['unit']:<10} default {default!r:<12}"
+            shown = f"{default:.6g}" if isinstance(default, float) else repr(default)
+            lines.append(f"  {section + '.' + f.name:<24} {f.metadata['unit']:<10} default {shown:<12}"
                          f" {f.metadata['doc']}{extra}")
     return "\n".join(lines)

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from teleop_mj.controller import Controller, Measurement, make_controller
+from teleop_mj.controller import LOGGED, Controller, Measurement, make_controller
 from teleop_mj.errors import Interrupted, check_stop
 from teleop_mj.plant import RANGE, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
@@ -47,6 +47,10 @@ def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float) 
                          " stiffness (try a smaller --dt) or the gains are unstable")
             else:
                 cause = f"{unit} is outside the rig's range [{lo:g}, {hi:g}]: {cause}"
+            if not st.contact_h:
+                cause += ("; the operator's hand is off the master: nothing holds the levers, whose b = b_q q"
+                          " terms are a negative stiffness, so they drift away (give the operator more"
+                          " operator.cycles, or a shorter duration)")
             raise Diverged(st.t, name, value, cause)
 
 
@@ -59,6 +63,10 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     N, L = sim.steps_per_control, sim.log_every
     if isinstance(controller, str):
         controller = make_controller(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt)
+    missing = [a for a in (*LOGGED, "name") if not hasattr(controller, a)]
+    if missing:
+        raise TypeError(f"controller {controller!r} lacks the attributes {', '.join(missing)} that the loop logs"
+                        " (see teleop_mj.controller.Controller)")
     controller.reset()
     rng = np.random.default_rng(seed)
     sn = scenario.sensors
@@ -77,6 +85,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     decimated = L > 1
     width = len(LOG_COLUMNS) + (len(NEXT_COLUMNS) if decimated else 0)
     k = j = 0
+    tv_m = tv_s = n_sat = 0.0
     wall0 = time.perf_counter()
     try:
         for k in range(n_steps):
@@ -91,7 +100,12 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
                     meas.t, meas.contact_h, meas.contact_e = st.t, st.contact_h, st.contact_e
                     meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = st.q_m + w[0], st.dq_m + w[1], st.q_s + w[2], st.dq_s + w[3]
                     meas.f_h, meas.f_e = st.f_h + w[4], st.f_e + w[5]
+                prev_m, prev_s = tau_m, tau_s
                 tau_m, tau_s = c.step(meas)
+                if decimated:  # what the decimated log cannot tell afterwards: every control step counts
+                    tv_m += abs(tau_m - prev_m)
+                    tv_s += abs(tau_s - prev_s)
+                    n_sat += c.saturated
                 # one chained comparison catches NaN (every comparison with NaN is False) and runaways
                 if not (-1.5 < st.q_m < 1.5 and -1.5 < st.q_s < 1.5 and -1.0 < p.s_h < 1.0
                         and -0.05 < p.s_e < 2.0 and -1e6 < st.f_h <= 0.0 <= st.f_e < 1e6
@@ -122,5 +136,12 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     if status == "ok" and progress is not None:
         progress(1.0)
     rows = np.frombuffer(log, dtype=np.float64).reshape(-1, width)
-    return Result.from_log(rows, scenario=scenario, controller=controller.name, plant=plant, wall_s=wall,
-                           steps=p.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
+    result = Result.from_log(rows, scenario=scenario, controller=controller.name, plant=plant, wall_s=wall,
+                             steps=p.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
+    if decimated:
+        n_ctrl = max(1, (p.k + N - 1) // N)
+        # the first step's |tau - 0| is not a variation: drop it as the undecimated sum does
+        first = abs(rows[0, LOG_COLUMNS.index("tau_m")]), abs(rows[0, LOG_COLUMNS.index("tau_s")])
+        result.loop_stats = {"tau_m_total_variation": tv_m - first[0], "tau_s_total_variation": tv_s - first[1],
+                             "saturated_fraction": n_sat / n_ctrl}
+    return result

@@ -32,7 +32,7 @@ def test_run_writes_timeseries_and_summary(tmp_path, capsys):
     code, stdout, _ = run_cli(capsys, "run", "--out", str(out), "--duration", "0.3", "--set", "teleop.beta=0.05",
                               *NO_ARTIFACTS)
     assert code == 0
-    assert "| e_P_max_lifted |" in stdout and str(out) in stdout
+    assert "| e_P_max_steady |" in stdout and str(out) in stdout  # 0.3 s: no lift, the steady window
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
     ts = np.load(out / "timeseries.npz")
     assert set(ts.files) == set(SIGNALS)
@@ -143,7 +143,7 @@ def test_compare_writes_one_run_per_controller_and_a_table(tmp_path, capsys):
     comp = json.loads((out / "comparison.json").read_text())
     assert comp["controllers"] == ["endob", "baseline"] and set(comp["metrics"]) == {"endob", "baseline"}
     md = (out / "comparison.md").read_text()
-    assert "| metric | unit | endob | baseline |" in md and "| e_P_max_lifted |" in md
+    assert "| metric | unit | endob | baseline |" in md and "| e_P_max_steady |" in md
     assert "| metric | unit | endob | baseline |" in stdout
 
 

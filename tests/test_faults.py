@@ -16,6 +16,7 @@ from teleop_mj.cli import main
 from teleop_mj.controller import make_controller
 from teleop_mj.plant import LiftPlant
 from teleop_mj.scenario import preset
+from teleop_mj import metrics
 from teleop_mj.sim import simulate
 
 LIFT = preset("lift")
@@ -51,6 +52,7 @@ class _Poke:
     def __init__(self, scenario, plant, t_at, action):
         self.inner = make_controller("endob", scenario, l_m=plant.l_m, l_s=plant.l_s, dt=scenario.sim.dt)
         self.name, self.t_at, self.action, self.plant = "endob", t_at, action, plant
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
 
     def reset(self):
         self.inner.reset()
@@ -85,12 +87,39 @@ def test_warning_or_interrupt_stops_the_run_with_partial_results(action, status,
 
 
 def test_decimated_log_keeps_exact_disturbances():
-    """log_every > 1: d_P, d_F still come from one control step's differences, equal to the full log's."""
+    """log_every > 1: d_P, d_F still come from one control step's differences, equal to the full log's;
+    torque variation and saturation still count every control step."""
     sc = LIFT.replace({"sim.duration": 0.5})
     full, dec = simulate(sc, "endob"), simulate(sc.replace({"sim.log_every": 7}), "endob")
     assert len(dec.t) == math.ceil(5000 / 7) and dec.sample_dt == pytest.approx(7e-4)
     for name in ("t", "s_e", "f_e", "e_P", "d_P", "d_F", "d_P_hat", "tau_s"):
         assert np.array_equal(dec[name], full[name][::7]), name
+    mf, md = metrics.compute(full), metrics.compute(dec)
+    for key in ("tau_m_total_variation", "tau_s_total_variation", "saturated_fraction"):
+        assert md[key] == pytest.approx(mf[key], rel=1e-9), key
+    assert mf["saturated_fraction"] > 0  # the start saturates: the check is not of zeros
+
+
+def test_a_controller_without_the_logged_attributes_is_refused_up_front():
+    class Bare:
+        name = "bare"
+
+        def reset(self):
+            pass
+
+        def step(self, m):
+            return 0.0, 0.0
+
+    with pytest.raises(TypeError, match="lacks the attributes u_P, u_F, d_P_hat, d_F_hat, saturated"):
+        simulate(LIFT.replace({"sim.duration": 0.01}), Bare())
+
+
+def test_the_levers_drift_once_the_operator_lets_go():
+    """After the path ends (t = 10 s) the hand leaves the master: nothing holds the levers' negative
+    stiffness, they drift away, and the run says so (all three methods behave alike)."""
+    r = simulate(LIFT.replace({"sim.duration": 25.0, "sim.log_every": 100}), "baseline")
+    assert r.status == "diverged" and 12 < r.t[-1] < 20
+    assert "the operator's hand is off the master" in r.message
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
