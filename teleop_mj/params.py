@@ -199,7 +199,7 @@ class TSM(Validated):
     def _check(self) -> None:
         p, q = self.gamma_p, self.gamma_q
         if not q < p < 2 * q:
-            raise ValueError(f"tsm.gamma_p/gamma_q = {p}/{q}: need q < p < 2q (1 < gamma < 2), e.g. 5/3")
+            raise ValueError(f"tsm.gamma_p / tsm.gamma_q = {p}/{q}: need q < p < 2q (1 < gamma < 2), e.g. 5/3")
 
     @property
     def gamma(self) -> float:

@@ -190,3 +190,15 @@ def test_control_period_in_seconds():
     sc = LIFT.replace({"sim.control_dt": 5e-4, "sim.dt": 5e-5})
     assert sc.sim.steps_per_control == 10
     assert LIFT.sim.steps_per_control == 1 and LIFT.replace({"sim.control_every": 3}).sim.steps_per_control == 3
+
+
+def test_unreadable_scenario_file(tmp_path, monkeypatch):
+    """As root every file is readable: simulate the permission error the way the OS reports it."""
+    spec = write(tmp_path, "locked.toml", "[teleop]\nbeta = 0.05\n")
+
+    def denied(self, *a, **k):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(type(tmp_path), "read_text", denied)
+    with pytest.raises(ValueError, match=r"cannot read scenario file .*locked.toml.*: Permission denied"):
+        load(spec)

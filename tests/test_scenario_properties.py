@@ -39,7 +39,7 @@ def test_a_value_is_taken_exactly_or_refused_naming_the_key(key, value):
     try:
         sc = LIFT.replace({name: value})
     except ValueError as exc:
-        assert name in str(exc) or section in str(exc), str(exc)
+        assert name in str(exc), str(exc)
         return
     assert _allowed(f, value), f"{name} = {value!r} was accepted"
     got = getattr(getattr(sc, section), f.name)
@@ -56,7 +56,7 @@ def test_cli_set_text_is_parsed_exactly_or_refused(key, text):
     try:
         sc = resolve_scenario(args)
     except ValueError as exc:
-        assert name in str(exc) or section in str(exc), str(exc)
+        assert name in str(exc), str(exc)
         return
     got = getattr(getattr(sc, section), f.name)
     expect = int(text) if f.type == "int" else float(text) if f.type == "float" else text.strip()
