@@ -318,7 +318,7 @@ def _shade(hue: tuple[int, int, int], k: int, n: int) -> tuple[int, int, int]:
 
 def _log_signals(rec, result, idx: np.ndarray, *, prefix: str, label: str | None = None, hue=None) -> None:
     times = _time_column(result.t[idx])
-    for group, names in SIGNAL_GROUPS.items():
+    for names in SIGNAL_GROUPS.values():
         for k, name in enumerate(names):
             entity = prefix + SIGNAL_PATHS[name]
             color = _COLORS[name] if hue is None else _shade(hue, k, len(names))
