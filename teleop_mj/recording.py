@@ -177,11 +177,6 @@ def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAUL
     return out
 
 
-def decimation_indices(t: np.ndarray, control_dt: float, log_hz: float) -> np.ndarray:
-    """Indices of the samples of ``t`` a recording keeps at ``log_hz`` (every stride-th from 0)."""
-    return np.arange(0, len(t), _stride(control_dt, log_hz))
-
-
 def read_scalars(path, prefix: str = "signals/") -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{entity path: (sim_time [s], values)} of the Scalars entities under ``prefix`` of an .rrd.
 
