@@ -24,7 +24,7 @@ from pathlib import Path
 
 import mujoco
 
-from teleop_mj.plant import LiftPlant
+from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
 
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     if args.artifacts:
         import tempfile
 
-        from teleop_mj import recording, video
+        from teleop_mj.outputs import recording, video
 
         with tempfile.TemporaryDirectory() as tmp:
             rec = recording.write_recording(r, Path(tmp) / "recording.rrd")

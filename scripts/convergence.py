@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 from teleop_mj import metrics
-from teleop_mj.reference import simulate_reference
+from teleop_mj.physics.reference import simulate_reference
 from teleop_mj.scenario import load
 from teleop_mj.sim import simulate
 

@@ -2,7 +2,7 @@
 
     python scripts/reference_compare.py [--scenario lift] [--controller endob]   # markdown on stdout (~10 s)
 
-Three runs of the scenario with the same controller: the ODE reference (teleop_mj.reference: eqs.
+Three runs of the scenario with the same controller: the ODE reference (teleop_mj.physics.reference: eqs.
 (1)-(5), RK4, rigid floor), the MuJoCo plant with the paper's kinematics (plant.kinematics = ideal)
 and the default MuJoCo plant (geometric levers). Prints
 
@@ -21,7 +21,7 @@ import sys
 import numpy as np
 
 from teleop_mj import metrics
-from teleop_mj.reference import simulate_reference
+from teleop_mj.physics.reference import simulate_reference
 from teleop_mj.scenario import load
 from teleop_mj.sim import simulate
 

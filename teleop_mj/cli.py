@@ -18,10 +18,10 @@ from datetime import datetime
 from pathlib import Path
 
 from teleop_mj import scenario as scenario_mod
-from teleop_mj.artifacts import Artifacts
-from teleop_mj.controller import METHODS
+from teleop_mj.outputs.artifacts import Artifacts
+from teleop_mj.control.controller import METHODS
 from teleop_mj.errors import Interrupted, VideoError, clear_stop, request_stop, stop_requested
-from teleop_mj.output import OutputError, check_out
+from teleop_mj.outputs.folders import OutputError, check_out
 from teleop_mj.progress import Progress, wanted as progress_wanted
 
 # why MUJOCO_GL as the user set it could not be used (MuJoCo was then imported without it), or ""

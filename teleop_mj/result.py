@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop_mj.nominal import NominalModel
+from teleop_mj.control.nominal import NominalModel
 
 # columns of the per-step log written by teleop_mj.sim
 LOG_COLUMNS = ("t", "s_h", "s_h_ref", "q_m", "dq_m", "q_s", "dq_s", "s_e", "ds_e", "f_h", "f_e",

@@ -21,8 +21,8 @@ import mujoco
 import numpy as np
 
 from teleop_mj import metrics
-from teleop_mj.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
-from teleop_mj.output import Staging, write_json
+from teleop_mj.outputs.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
+from teleop_mj.outputs.folders import Staging, write_json
 from teleop_mj.result import Result
 from teleop_mj.errors import Interrupted, check_stop, request_stop
 from teleop_mj.sim import simulate

@@ -20,9 +20,9 @@ from typing import Callable
 
 import numpy as np
 
-from teleop_mj.controller import LOGGED, Controller, Measurement, make_controller
+from teleop_mj.control.controller import LOGGED, Controller, Measurement, make_controller
 from teleop_mj.errors import Interrupted, check_stop
-from teleop_mj.plant import RANGE, LiftPlant
+from teleop_mj.physics.plant import RANGE, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
 
 NOISE_BLOCK = 4096  # control steps of sensor noise drawn at a time (memory stays flat on long runs)
@@ -66,7 +66,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     missing = [a for a in (*LOGGED, "name") if not hasattr(controller, a)]
     if missing:
         raise TypeError(f"controller {controller!r} lacks the attributes {', '.join(missing)} that the loop logs"
-                        " (see teleop_mj.controller.Controller)")
+                        " (see teleop_mj.control.controller.Controller)")
     controller.reset()
     rng = np.random.default_rng(seed)
     sn = scenario.sensors

@@ -9,8 +9,8 @@ import imageio.v3 as iio
 import pytest
 
 from teleop_mj.cli import main
-from teleop_mj.figures import FIGURES
-from teleop_mj.video import select_backend
+from teleop_mj.outputs.figures import FIGURES
+from teleop_mj.outputs.video import select_backend
 from teleop_mj.errors import VideoError
 
 SMALL_VIDEO = ["--fps", "10", "--width", "320", "--height", "240"]

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from teleop_mj.controller import METHODS, Measurement, make_controller
-from teleop_mj.observer import binomial_gains
+from teleop_mj.control.controller import METHODS, Measurement, make_controller
+from teleop_mj.control.observer import binomial_gains
 from teleop_mj.params import Observer
 from teleop_mj.scenario import preset
 

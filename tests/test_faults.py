@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from teleop_mj.cli import main
-from teleop_mj.controller import make_controller
-from teleop_mj.plant import LiftPlant
+from teleop_mj.control.controller import make_controller
+from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj import metrics
 from teleop_mj.sim import simulate

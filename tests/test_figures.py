@@ -9,7 +9,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
 
-from teleop_mj import figures as F
+from teleop_mj.outputs import figures as F
 from teleop_mj.result import SIGNALS, Result
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
@@ -151,7 +151,7 @@ def test_empty_compare_is_refused(tmp_path):
 
 
 def test_no_pyplot_state():
-    code = "import sys, teleop_mj.figures; assert 'matplotlib.pyplot' not in sys.modules"
+    code = "import sys, teleop_mj.outputs.figures; assert 'matplotlib.pyplot' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from teleop_mj.nominal import NominalModel
+from teleop_mj.control.nominal import NominalModel
 from teleop_mj.params import Nominal
 
 L_M, L_S = 0.5, 0.4

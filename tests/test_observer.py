@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from teleop_mj.observer import ENDOB, binomial_gains, error_matrix
+from teleop_mj.control.observer import ENDOB, binomial_gains, error_matrix
 
 DT = 1e-4
 
@@ -124,7 +124,7 @@ def test_bad_binomial_gains_raise(r, o, match):
 @pytest.mark.parametrize("r", [1, 2, 3])
 def test_unrolled_observer_matches_the_generic_one(r):
     """ENDOB3 (the control loop's fast path) against the generic list implementation, step by step."""
-    from teleop_mj.observer import ENDOB3, make_observer
+    from teleop_mj.control.observer import ENDOB3, make_observer
 
     gains = binomial_gains(r, 150.0)
     fast, slow = make_observer(gains, DT), ENDOB(gains, DT)

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from teleop_mj.plant import JOINTS, LiftPlant, scene_path
+from teleop_mj.physics.plant import JOINTS, LiftPlant, scene_path
 from teleop_mj.scenario import preset
 
 LIFT = preset("lift")

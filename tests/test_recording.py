@@ -1,4 +1,4 @@
-"""Rerun recordings (teleop_mj.recording), read back with rerun's own chunk reader (rerun.chunk.RrdReader)."""
+"""Rerun recordings (teleop_mj.outputs.recording), read back with rerun's own chunk reader (rerun.chunk.RrdReader)."""
 
 import math
 from collections import defaultdict
@@ -11,9 +11,9 @@ pa = pytest.importorskip("pyarrow")
 import mujoco  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 
-from teleop_mj import recording  # noqa: E402
-from teleop_mj.controller import METHODS  # noqa: E402
-from teleop_mj.plant import JOINTS, scene_path  # noqa: E402
+from teleop_mj.outputs import recording  # noqa: E402
+from teleop_mj.control.controller import METHODS  # noqa: E402
+from teleop_mj.physics.plant import JOINTS, scene_path  # noqa: E402
 from teleop_mj.scenario import preset  # noqa: E402
 from teleop_mj.sim import simulate  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""The independent ODE reference (teleop_mj.reference): closed forms, and agreement with the ideal MuJoCo plant."""
+"""The independent ODE reference (teleop_mj.physics.reference): closed forms, and agreement with the ideal MuJoCo plant."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import metrics
-from teleop_mj.reference import L_M, L_S, ReferenceModel, simulate_reference
+from teleop_mj.physics.reference import L_M, L_S, ReferenceModel, simulate_reference
 from teleop_mj.result import SIGNALS
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate

@@ -1,4 +1,4 @@
-"""Off-screen video (teleop_mj.video): real pixels from the GL backend, the MP4 decodes, options are checked.
+"""Off-screen video (teleop_mj.outputs.video): real pixels from the GL backend, the MP4 decodes, options are checked.
 
 Needs a working OpenGL backend (Mesa's EGL renders on the CPU); the rendering tests skip only when
 select_backend() finds none.
@@ -10,7 +10,7 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
-from teleop_mj import video
+from teleop_mj.outputs import video
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
 

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 from teleop_mj.errors import VideoError
-from teleop_mj.plant import JOINTS, scene_path
+from teleop_mj.physics.plant import JOINTS, scene_path
 
 MAX_FPS = 240.0
 CRF = 20  # x264 constant rate factor (quality setting): 18 ~ visually lossless, 23 = x264 default

@@ -40,7 +40,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from teleop_mj import metrics
-from teleop_mj.plant import JOINTS, scene_path
+from teleop_mj.physics.plant import JOINTS, scene_path
 
 APPLICATION_ID = "teleop_mj"
 TIMELINE = "sim_time"

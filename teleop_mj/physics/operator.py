@@ -6,7 +6,7 @@ yields to the force it feels. The hand's total force is therefore
     M_h dds_h = M_h dds_h^r + k_h (ds_h^r - ds_h) + b_h (s_h^r - s_h) + lambda_h f_h
 
 of which the contact itself supplies f_h (f_h <= 0 while pressing: the master pushes the hand
-down); the muscles supply the rest (teleop_mj.plant applies it on the hand's slide).
+down); the muscles supply the rest (teleop_mj.physics.plant applies it on the hand's slide).
 """
 
 from __future__ import annotations

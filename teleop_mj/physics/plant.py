@@ -29,10 +29,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from teleop_mj.controller import Measurement
-from teleop_mj.operator import desired_path
+from teleop_mj.control.controller import Measurement
+from teleop_mj.physics.operator import desired_path
 
-SCENE = Path(__file__).resolve().parent.parent / "assets" / "scene.xml"
+SCENE = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
 
 JOINTS = ("master_hinge", "hand_slide", "slave_hinge", "body_slide")
 # sensors of assets/lift_robot.xml, in their order in sensordata (checked at load)
@@ -93,7 +93,7 @@ class LiftPlant:
             raise ValueError(f"{path}: expected exactly the motors tau_m, tau_s, in this order")
         sensors = [(m.sensor(i).name, int(m.sensor_dim[i])) for i in range(m.nsensor)]
         if sensors != list(zip(SENSORS, SENSOR_DIMS)):
-            raise ValueError(f"{path}: sensors are {sensors}; teleop_mj.plant reads {list(zip(SENSORS, SENSOR_DIMS))}")
+            raise ValueError(f"{path}: sensors are {sensors}; teleop_mj.physics.plant reads {list(zip(SENSORS, SENSOR_DIMS))}")
 
         # link inertia about each hinge, so armature = a(t) - link inertia gives exactly a(t)
         m.dof_armature[:] = 0.0

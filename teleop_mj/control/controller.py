@@ -15,8 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from teleop_mj.nominal import NominalModel
-from teleop_mj.observer import ENDOB, binomial_gains, make_observer
+from teleop_mj.control.nominal import NominalModel
+from teleop_mj.control.observer import ENDOB, binomial_gains, make_observer
 from teleop_mj.params import TSM
 
 METHODS = {

@@ -51,7 +51,7 @@ class Artifacts:
                              " rerun+http://127.0.0.1:9876/proxy")
         if not self.video:
             return self
-        from teleop_mj import video
+        from teleop_mj.outputs import video
 
         video.check_video_options(width=self.width, height=self.height, fps=self.fps, camera=self.camera)
         try:
@@ -111,14 +111,14 @@ def _attempt(what: str, make, *, required: bool = False):
 
 
 def _figures(folder: Path, what, compare: bool) -> list[str]:
-    from teleop_mj import figures
+    from teleop_mj.outputs import figures
 
     draw = figures.write_compare_figures if compare else figures.write_run_figures
     return [f"figures/{p.name}" for p in draw(what, folder / "figures")]
 
 
 def _video(folder: Path, what, art: Artifacts, compare: bool) -> dict:
-    from teleop_mj import video
+    from teleop_mj.outputs import video
 
     render = video.render_side_by_side if compare else video.render_video
     bar = Progress("video") if art.show_progress else None
@@ -134,7 +134,7 @@ def _video(folder: Path, what, art: Artifacts, compare: bool) -> dict:
 
 
 def _recording(folder: Path, art: Artifacts, what, *, compare: bool) -> dict:
-    from teleop_mj import recording
+    from teleop_mj.outputs import recording
 
     write = recording.write_compare_recording if compare else recording.write_recording
     try:

@@ -1,6 +1,6 @@
 """Independent reference model: eqs. (1)-(5) of the paper as a plain ODE, integrated with RK4.
 
-No MuJoCo and nothing of teleop_mj.plant: the lift robot is re-derived from the paper (as read in
+No MuJoCo and nothing of teleop_mj.physics.plant: the lift robot is re-derived from the paper (as read in
 MODEL_NOTES) with the paper's kinematics s_m = l_m q_m, s_s = l_s q_s. State
 
     x = (q_m, dq_m, s_h, ds_h, q_s, dq_s, s_e, ds_e)
@@ -38,8 +38,8 @@ from array import array
 
 import numpy as np
 
-from teleop_mj.controller import Controller, Measurement, make_controller
-from teleop_mj.operator import desired_path  # the operator's input, not plant physics
+from teleop_mj.control.controller import Controller, Measurement, make_controller
+from teleop_mj.physics.operator import desired_path  # the operator's input, not plant physics
 from teleop_mj.result import LOG_COLUMNS, Result
 
 L_M = L_S = 0.5  # m, distances from the shafts to the contact points (Sect. 4.1)

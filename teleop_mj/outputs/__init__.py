@@ -1,0 +1,1 @@
+"""What a run leaves behind: output folders, figures, Rerun recordings, videos."""
