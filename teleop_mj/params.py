@@ -18,8 +18,10 @@ _CHECKS = {
     ">=0": (lambda v: v >= 0, ">= 0"),
     "(0,1)": (lambda v: 0 < v < 1, "in the open interval (0, 1)"),
     ">=1": (lambda v: v >= 1, ">= 1"),
+    "[0,1)": (lambda v: 0 <= v < 1, "in [0, 1)"),
     "odd>0": (lambda v: v > 0 and v % 2 == 1, "a positive odd integer"),
     "any": (lambda v: True, "finite"),
+    "opt>=0": (lambda v: v >= 0, ">= 0 (or unset)"),
 }
 
 
@@ -41,6 +43,12 @@ class Validated:
             if choices:
                 if value not in choices:
                     raise ValueError(f"{where} = {value!r}: must be one of {', '.join(choices)}")
+                continue
+            if f.type == "bool":
+                if not isinstance(value, bool):
+                    raise ValueError(f"{where} = {value!r}: must be true or false")
+                continue
+            if value is None and f.metadata["check"].startswith("opt"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"{where} = {value!r}: must be a number")
@@ -230,6 +238,42 @@ class Sensors(Validated):
     f_noise: float = param(0.0, "N", "force sensor noise std on f_h, f_e", ">=0")
 
 
+@dataclass(frozen=True)
+class Channel(Validated):
+    """The network between the two sites (teleop_mj.network.channel): all zero is a wire of zero length.
+
+    A packet's delay is rounded up to whole control steps. Jitter is uniform on [0, jitter] per packet;
+    losses are independent per packet. Everything random comes from the run's seed.
+    """
+
+    SECTION = "channel"
+    delay: float = param(0.0, "s", "one-way delay master -> slave", ">=0")
+    delay_back: float | None = param(None, "s", "one-way delay slave -> master (unset: the same as channel.delay)",
+                                     "opt>=0")
+    jitter: float = param(0.0, "s", "random extra delay per packet, uniform on [0, jitter]", ">=0")
+    loss: float = param(0.0, "-", "probability that a packet is lost", "[0,1)")
+    rate_hz: float = param(0.0, "Hz", "packet rate, a whole fraction of the control rate (0: the control rate)", ">=0")
+
+    @property
+    def back(self) -> float:
+        """The slave -> master delay [s]."""
+        return self.delay if self.delay_back is None else self.delay_back
+
+    @property
+    def is_wire(self) -> bool:
+        """No delay, jitter or loss, a packet every control step."""
+        return self.delay == 0 and self.back == 0 and self.jitter == 0 and self.loss == 0 and self.rate_hz == 0
+
+
+@dataclass(frozen=True)
+class Passivity(Validated):
+    """Time-domain passivity (TDPA, teleop_mj.network.passivity) on the channel's power ports."""
+
+    SECTION = "passivity"
+    tdpa: bool = param(False, "-", "passivity observers and controllers at both ports of the channel")
+
+
 SECTIONS: dict[str, type] = {
-    cls.SECTION: cls for cls in (Sim, Teleop, Operator, Body, Contact, Plant, Nominal, TSM, Observer, Sensors)
+    cls.SECTION: cls for cls in (Sim, Teleop, Operator, Body, Contact, Plant, Nominal, TSM, Observer, Sensors,
+                                 Channel, Passivity)
 }

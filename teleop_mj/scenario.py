@@ -38,6 +38,8 @@ class Scenario:
     tsm: P.TSM = P.TSM()
     observer: P.Observer = P.Observer()
     sensors: P.Sensors = P.Sensors()
+    channel: P.Channel = P.Channel()
+    passivity: P.Passivity = P.Passivity()
 
     def __post_init__(self) -> None:
         """Rules across sections: the Euler-discretised observers must be stable at the control period."""
@@ -107,8 +109,15 @@ def _coerce(section: str, name: str, value: Any, from_text: bool) -> Any:
     """Check a value's type against the field; strings from --set (from_text) are parsed."""
     f = next(f for f in dataclasses.fields(P.SECTIONS[section]) if f.name == name)
     key = f"{section}.{name}"
-    if from_text and f.type != "str":
-        value = _parse_number(key, value, f.type)
+    if f.type == "bool":
+        if from_text and isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            value = value.lower() in ("true", "1", "yes")
+        if not isinstance(value, bool):
+            raise ValueError(f"{key} = {value!r}: must be true or false")
+        return value
+    kind = "float" if f.type == "float | None" else f.type
+    if from_text and kind != "str":
+        value = _parse_number(key, value, kind)
     if f.type == "str":
         if not isinstance(value, str):
             raise ValueError(f"{key} = {value!r}: must be a string")

@@ -24,6 +24,8 @@ def _allowed(f, value) -> bool:
     """The rule of params.py, restated: what a field accepts (before cross-field checks)."""
     if f.metadata.get("choices"):
         return value in f.metadata["choices"]
+    if f.type == "bool":
+        return isinstance(value, bool)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         return False
     if f.type == "int" and not float(value).is_integer():
@@ -43,7 +45,8 @@ def test_a_value_is_taken_exactly_or_refused_naming_the_key(key, value):
         return
     assert _allowed(f, value), f"{name} = {value!r} was accepted"
     got = getattr(getattr(sc, section), f.name)
-    assert got == value and type(got) is (int if f.type == "int" else float if f.type == "float" else str)
+    kind = {"int": int, "float": float, "float | None": float, "bool": bool}.get(f.type, str)
+    assert got == value and type(got) is kind
 
 
 @settings(max_examples=300, deadline=None)
@@ -59,7 +62,10 @@ def test_cli_set_text_is_parsed_exactly_or_refused(key, text):
         assert name in str(exc), str(exc)
         return
     got = getattr(getattr(sc, section), f.name)
-    expect = int(text) if f.type == "int" else float(text) if f.type == "float" else text.strip()
+    if f.type == "bool":
+        assert text.strip().lower() in ("true", "false", "1", "0", "yes", "no")
+        return
+    expect = int(text) if f.type == "int" else float(text) if f.type in ("float", "float | None") else text.strip()
     assert got == expect and math.isfinite(got) if f.type != "str" else got == expect
 
 
