@@ -51,6 +51,18 @@ class Scenario:
                     f"observer.{key} = {o:g} rad/s with a control period of {period:g} s (sim.dt x"
                     f" sim.control_every, or sim.control_dt): the Euler-discretised observer is unstable;"
                     f" need observer.{key} x control period < 2 (at most {2.0 / o:g} s)")
+        self._check_channel()
+
+    def _check_channel(self) -> None:
+        """channel.rate_hz must divide the control rate: a packet every whole number of control steps."""
+        rate = self.channel.rate_hz
+        if rate == 0:
+            return
+        control_hz = 1.0 / (self.sim.dt * self.sim.steps_per_control)
+        every = control_hz / rate
+        if rate > control_hz * (1 + 1e-9) or abs(every - round(every)) > 1e-6 * every:
+            raise ValueError(f"channel.rate_hz = {rate:g} Hz does not divide the control rate {control_hz:g} Hz:"
+                             f" choose {control_hz:g} / N Hz for a whole N >= 1 (e.g. {control_hz / 10:g})")
 
     def to_dict(self) -> dict[str, Any]:
         """Fully resolved parameters, section by section (for summary.json)."""

@@ -20,7 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from teleop_mj.control.controller import LOGGED, Controller, Measurement, make_controller
+from teleop_mj.control.controller import LOGGED, Controller, Measurement
+from teleop_mj.control.registry import build
 from teleop_mj.errors import Interrupted, check_stop
 from teleop_mj.physics.plant import RANGE, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
@@ -62,7 +63,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     n_steps = int(round(sim.duration / sim.dt))
     N, L = sim.steps_per_control, sim.log_every
     if isinstance(controller, str):
-        controller = make_controller(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt)
+        controller = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     missing = [a for a in (*LOGGED, "name") if not hasattr(controller, a)]
     if missing:
         raise TypeError(f"controller {controller!r} lacks the attributes {', '.join(missing)} that the loop logs"

@@ -1,0 +1,74 @@
+"""The paper's controller split across two sites: a wire reproduces the centralised run bit for bit."""
+
+import numpy as np
+import pytest
+
+from teleop_mj.control.registry import build
+from teleop_mj.control.sites import TwoSites
+from teleop_mj.result import SIGNALS
+from teleop_mj.scenario import preset
+from teleop_mj.sim import simulate
+
+SHORT = preset("lift").replace({"sim.duration": 0.5})
+
+
+def _split(name, scenario, seed=0):
+    """The two-site controller even on a wire (build() picks the centralised one there)."""
+    c = build(name, scenario.replace({"channel.jitter": 1e-9}), l_m=0.5, l_s=0.5, dt=1e-4, seed=seed)
+    assert isinstance(c, TwoSites)
+    c.forward.jitter = c.backward.jitter = 0.0  # back to a wire, still two sites
+    return c
+
+
+@pytest.mark.parametrize("name", ["endob", "ndob", "baseline"])
+def test_split_on_a_wire_is_the_centralised_run_bit_for_bit(name):
+    a = simulate(SHORT, name)
+    b = simulate(SHORT, _split(name, SHORT))
+    for s in SIGNALS:
+        assert np.array_equal(a[s], b[s]), s
+
+
+def test_split_with_sensor_noise_on_a_wire_is_bit_identical():
+    sc = SHORT.replace({"sensors.f_noise": 0.01, "sensors.q_noise": 1e-7})
+    a, b = simulate(sc, "endob", seed=3), simulate(sc, _split("endob", sc, seed=3), seed=3)
+    for s in SIGNALS:
+        assert np.array_equal(a[s], b[s]), s
+
+
+def test_jittered_lossy_runs_repeat_for_a_seed_and_differ_for_another():
+    sc = SHORT.replace({"channel.delay": 2e-3, "channel.jitter": 2e-3, "channel.loss": 0.1})
+    a, b, c = (simulate(sc, "endob", seed=s) for s in (4, 4, 5))
+    for s in SIGNALS:
+        assert np.array_equal(a[s], b[s]), s
+    assert not np.array_equal(a["tau_m"], c["tau_m"])
+
+
+def test_a_delay_reaches_the_remote_site_late():
+    """With 5 ms one way, the slave half's view of the master is the master's reading 50 steps before."""
+    sc = SHORT.replace({"channel.delay": 5e-3})
+    c = build("endob", sc, l_m=0.5, l_s=0.5, dt=1e-4)
+    r = simulate(sc, c)
+    assert r.status == "ok"
+    assert c.slave.law.e_P != c.master.law.e_P  # each site's error mixes its own now with the other's then
+    assert c.forward.stats()["delay_max_s"] == pytest.approx(5e-3)
+
+
+def test_tdpa_is_refused_for_the_papers_method():
+    with pytest.raises(ValueError, match="passivity.tdpa = true with controller 'endob'"):
+        build("endob", SHORT.replace({"passivity.tdpa": True}), l_m=0.5, l_s=0.5, dt=1e-4)
+
+
+@pytest.mark.parametrize("rate, ok", [(100.0, True), (10.0, True), (10_000.0, True), (300.0, False), (20_000.0, False)])
+def test_packet_rate_must_divide_the_control_rate(rate, ok):
+    if ok:
+        assert preset("lift").replace({"channel.rate_hz": rate}).channel.rate_hz == rate
+    else:
+        with pytest.raises(ValueError, match=r"channel.rate_hz = .* does not divide the control rate 10000 Hz"):
+            preset("lift").replace({"channel.rate_hz": rate})
+
+
+def test_a_lower_packet_rate_sends_every_nth_step():
+    sc = SHORT.replace({"channel.rate_hz": 100.0})
+    c = build("endob", sc, l_m=0.5, l_s=0.5, dt=1e-4)
+    simulate(sc, c)
+    assert c.forward.every == 100 and c.forward.sent == 50
