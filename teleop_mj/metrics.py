@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from teleop_mj.network import metrics as network_metrics
+
 LIFT_THRESHOLD = 1e-3  # m
 E_P_BOUND, E_F_BOUND = 5e-8, 1e-4  # m, N: the paper's convergence bounds (Sect. 4.2)
 WINDOW_MARGIN = 0.4  # s
@@ -94,6 +96,7 @@ def compute(result) -> dict:
         m[f"{tau}_total_variation"] = float(np.abs(np.diff(result[tau])).sum())
     m["saturated_fraction"] = float(result["saturated"].mean())
     m.update(result.loop_stats)  # every control step's, where the log is decimated
+    m.update(network_metrics.compute(result))
     if result.scenario.operator.cycles > 1:
         m["cycles"] = _per_cycle(result, w, both)
     return m

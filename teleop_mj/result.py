@@ -55,6 +55,15 @@ class Result:
     warnings: dict[str, int] = field(default_factory=dict)
     # statistics of every control step kept by the loop when the log is decimated (sim.log_every > 1)
     loop_stats: dict[str, float] = field(default_factory=dict)
+    # two sites (teleop_mj.control.sites): the names of the network's signals among ``signals``, the links' statistics
+    network: tuple[str, ...] = ()
+    channel: dict = field(default_factory=dict)
+
+    def add_network(self, signals: dict[str, np.ndarray], channel: dict) -> None:
+        """Add the network's logged signals (same length as the others) and the links' statistics."""
+        self.signals.update(signals)
+        self.network = tuple(signals)
+        self.channel = channel
 
     @property
     def sample_dt(self) -> float:
@@ -107,7 +116,9 @@ class Result:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         with np.load(folder / "timeseries.npz") as npz:
             signals = {k: npz[k].astype(np.float64) for k in SIGNALS}
-        return cls(signals=signals, scenario=Scenario.from_dict(summary["parameters"]),
+            network = tuple(k for k in npz.files if k not in SIGNALS)
+            signals.update({k: npz[k].astype(np.float64) for k in network})
+        return cls(network=network, channel=summary.get("channel") or {}, signals=signals, scenario=Scenario.from_dict(summary["parameters"]),
                    controller=summary["controller"], control_dt=summary["control_dt_s"], steps=summary["steps"],
                    wall_s=summary["wall_s"], seed=summary["seed"], l_m=summary["l_m"], l_s=summary["l_s"],
                    status=summary["status"], message=summary["message"], stop_signal=summary["stop_signal"],
@@ -115,7 +126,8 @@ class Result:
 
     def save_npz(self, path: Path) -> None:
         """timeseries.npz: float64 signals, with contact_h, contact_e, saturated as 0/1 uint8."""
-        np.savez(path, **{k: (self.signals[k].astype(np.uint8) if k in FLAGS else self.signals[k]) for k in SIGNALS})
+        names = SIGNALS + self.network
+        np.savez(path, **{k: (self.signals[k].astype(np.uint8) if k in FLAGS else self.signals[k]) for k in names})
 
     def replace(self, **kw) -> "Result":
         return dataclasses.replace(self, **kw)

@@ -60,10 +60,23 @@ def summarize(result, *, command: str) -> dict:
         "wall_s": result.wall_s,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "mujoco_warnings": result.warnings,
+        "channel": _channel(result),
         "metrics": metrics.compute(result),
         "versions": versions(),
         "parameters": result.scenario.to_dict(),
     }
+
+
+def _channel(result) -> dict | None:
+    """The realised network of a two-site run: the scenario's channel and, per direction, delays and losses."""
+    if not result.network:
+        return None
+    ch = result.scenario.channel
+    out = {"delay_s": ch.delay, "delay_back_s": ch.back, "jitter_s": ch.jitter, "loss": ch.loss,
+           "rate_hz": ch.rate_hz or 1.0 / result.control_dt}
+    for direction, stats in result.channel.items():
+        out[direction] = stats
+    return out
 
 
 def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> dict:

@@ -36,7 +36,7 @@ class Diverged(Exception):
         self.t, self.signal, self.value = t, signal, value
 
 
-def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float) -> None:
+def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float, channel: str = "") -> None:
     """Raise Diverged naming the first signal that is non-finite or outside the rig's range."""
     for name, value in (("q_m", st.q_m), ("q_s", st.q_s), ("s_h", plant.s_h), ("s_e", plant.s_e),
                         ("dq_m", st.dq_m), ("dq_s", st.dq_s), ("f_h", st.f_h), ("f_e", st.f_e),
@@ -52,7 +52,16 @@ def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float) 
                 cause += ("; the operator's hand is off the master: nothing holds the levers, whose b = b_q q"
                           " terms are a negative stiffness, so they drift away (give the operator more"
                           " operator.cycles, or a shorter duration)")
-            raise Diverged(st.t, name, value, cause)
+            raise Diverged(st.t, name, value, cause + channel)
+
+
+def _channel_hint(scenario) -> str:
+    ch = scenario.channel
+    if ch.is_wire:
+        return ""
+    return (f"; the network channel is the likely cause (delay {ch.delay:g} s / {ch.back:g} s back, jitter"
+            f" {ch.jitter:g} s, loss {ch.loss:g}, {ch.rate_hz or 'control-rate'} Hz packets): the sites act on stale"
+            " data; shorten channel.delay, or use an architecture that stays passive (wave, or passivity.tdpa = true)")
 
 
 def simulate(scenario, controller: Controller | str, *, seed: int = 0,
@@ -77,6 +86,11 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
 
     log = array("d")
     extend = log.extend
+    # two sites: the network's signals (remote values as received, arrivals, losses, port energies), per logged row
+    net_columns = tuple(getattr(controller, "NETWORK_COLUMNS", ()))
+    net_log = array("d")
+    net_extend = net_log.extend
+    channel_hint = _channel_hint(scenario) if net_columns else ""
     tick = max(1, n_steps // 200)
     tau_m = tau_s = 0.0
     p, c, st = plant, controller, plant.state
@@ -112,11 +126,13 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
                         and -0.05 < p.s_e < 2.0 and -1e6 < st.f_h <= 0.0 <= st.f_e < 1e6
                         and -1e6 < tau_m < 1e6 and -1e6 < tau_s < 1e6 and -1e3 < st.dq_m < 1e3
                         and -1e3 < st.dq_s < 1e3):
-                    _check_state(st, p, tau_m, tau_s)
+                    _check_state(st, p, tau_m, tau_s, channel_hint)
                 if j % L == 0:
                     extend((st.t, p.s_h, p.s_h_ref, st.q_m, st.dq_m, st.q_s, st.dq_s, p.s_e, p.ds_e, st.f_h, st.f_e,
                             c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, st.contact_h, st.contact_e,
                             c.saturated))
+                    if net_columns:
+                        net_extend(c.network_row())
             p.advance(tau_m, tau_s)
             if k % WARNING_CHECK == 0:
                 check_stop()
@@ -139,6 +155,9 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
     rows = np.frombuffer(log, dtype=np.float64).reshape(-1, width)
     result = Result.from_log(rows, scenario=scenario, controller=controller.name, plant=plant, wall_s=wall,
                              steps=p.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
+    if net_columns:
+        net = np.frombuffer(net_log, dtype=np.float64).reshape(-1, len(net_columns))[: len(rows)]
+        result.add_network({name: net[:, i].copy() for i, name in enumerate(net_columns)}, controller.channel_stats())
     if decimated:
         n_ctrl = max(1, (p.k + N - 1) // N)
         # the first step's |tau - 0| is not a variation: drop it as the undecimated sum does

@@ -72,3 +72,29 @@ def test_a_lower_packet_rate_sends_every_nth_step():
     c = build("endob", sc, l_m=0.5, l_s=0.5, dt=1e-4)
     simulate(sc, c)
     assert c.forward.every == 100 and c.forward.sent == 50
+
+
+def test_a_two_site_run_logs_the_network_and_summarises_the_channel(tmp_path):
+    from teleop_mj.result import Result
+    from teleop_mj.runner import summarize, write_run
+
+    sc = SHORT.replace({"channel.delay": 3e-3, "channel.loss": 0.2})
+    r = simulate(sc, "endob", seed=2)
+    for name in ("rx_age_m", "rx_age_s", "arrived_m", "lost_ms", "q_s_rx", "f_e_rx", "q_m_rx", "f_h_rx"):
+        assert name in r.network and r[name].shape == r.t.shape
+    # the master holds the slave's reading of 3 ms (30 steps) ago, or older after a loss
+    held = np.isfinite(r["q_s_rx"])
+    assert np.all(r["rx_age_m"][held] >= 3e-3 - 1e-12) and not held[:30].any() and held[30:].all()
+    fresh = held & (r["rx_age_m"] < 3e-3 + 1e-9)
+    assert fresh.sum() > 1000 and np.array_equal(r["q_s_rx"][fresh], r["q_s"][np.flatnonzero(fresh) - 30])
+    s = summarize(r, command="test")
+    assert s["channel"]["forward"]["lost_fraction"] == pytest.approx(0.2, abs=0.03)
+    assert s["channel"]["forward"]["delay_max_s"] >= 3e-3 and s["metrics"]["lost_ms"] > 0
+    write_run(tmp_path, r, command="test")
+    back = Result.load(tmp_path)
+    assert back.network == r.network and np.array_equal(back["q_s_rx"], r["q_s_rx"], equal_nan=True)
+
+
+def test_a_wire_run_has_no_network_signals():
+    r = simulate(SHORT, "endob")
+    assert r.network == () and "rx_age_m" not in r.signals
