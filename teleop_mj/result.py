@@ -132,6 +132,25 @@ class Result:
     def replace(self, **kw) -> "Result":
         return dataclasses.replace(self, **kw)
 
+    def metrics(self) -> dict:
+        """The run's metrics (teleop_mj.metrics: errors in m and N per window, lift times in s, torques in N m)."""
+        from teleop_mj import metrics
+
+        return metrics.compute(self)
+
+    def save(self, folder, *, command: str = "teleop_mj.api") -> dict:
+        """Write timeseries.npz and summary.json into ``folder`` (created; it must not hold files yet).
+
+        Returns the summary. Load it back with ``Result.load(folder)``.
+        """
+        from teleop_mj.runner import write_run
+
+        folder = Path(folder)
+        if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+            raise ValueError(f"Result.save({str(folder)!r}): the folder exists and is not empty: give a new folder")
+        folder.mkdir(parents=True, exist_ok=True)
+        return write_run(folder, self, command=command)
+
 
 def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float) -> dict[str, np.ndarray]:
     """All SIGNALS from the logged columns."""

@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from teleop_mj.control.controller import LOGGED, Controller, Measurement
+from teleop_mj.control.plugins import ControllerError
 from teleop_mj.control.registry import build
 from teleop_mj.errors import Interrupted, check_stop
 from teleop_mj.physics.plant import RANGE, LiftPlant
@@ -144,6 +145,8 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
                     progress(k / n_steps)
     except Diverged as exc:
         status, message = "diverged", str(exc)
+    except ControllerError as exc:  # a user's controller misbehaved: its message names it
+        status, message = "failed", str(exc)
     except (KeyboardInterrupt, Interrupted) as exc:
         status, stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")
         message = f"interrupted by {stop_signal} at t = {p.t:.4f} s"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from teleop_mj.control import plugins
 from teleop_mj.control.controller import METHODS, make_controller
 from teleop_mj.control.sites import PaperSite, TwoSites
 from teleop_mj.network.channel import Link
@@ -39,9 +40,26 @@ def packet_every(scenario) -> int:
 
 
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
-    """The controller ``name`` for this scenario: dt is the control period [s], seed the run's seed."""
+    """The controller ``name`` for this scenario: dt is the control period [s], seed the run's seed.
+
+    ``name`` is a built-in (CONTROLLERS) or a user's controller (teleop_mj.control.plugins).
+    """
     if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}")
+        if not plugins.is_spec(name):
+            raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}, an installed"
+                             " plugin, or module:factory / file.py:factory (see `teleop-mj controllers`)")
+        made = plugins.make(name, scenario, l_m=l_m, l_s=l_s, dt=dt)
+        if isinstance(made, tuple):
+            forward, backward = links(scenario, period=dt, seed=seed)
+            return TwoSites(*made, forward=forward, backward=backward, name=name)
+        if not scenario.channel.is_wire:
+            raise ValueError(f"controller {name!r} is centralised (one step() for both sites) and cannot run over"
+                             " the network channel: return two site halves (master, slave) from its factory, or set"
+                             " channel.* to 0")
+        if scenario.passivity.tdpa:
+            raise ValueError(f"passivity.tdpa = true with controller {name!r}: TDPA needs two site halves with power"
+                             " ports; set passivity.tdpa = false")
+        return made
     if name in METHODS:
         if scenario.passivity.tdpa:
             raise ValueError(f"passivity.tdpa = true with controller {name!r}: the paper's method exchanges"
@@ -54,3 +72,15 @@ def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int =
                         PaperSite("slave", make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)),
                         forward=forward, backward=backward, name=name)
     raise AssertionError(name)
+
+
+def describe() -> str:
+    """Every controller with one line on what it is (`teleop-mj controllers`)."""
+    lines = ["Built-in controllers (--controller NAME):"]
+    lines += [f"  {name:<10} {doc}" for name, doc in CONTROLLERS.items()]
+    found = plugins.installed()
+    lines += ["", "Installed plugins (entry-point group teleop_mj.controllers):"]
+    lines += [f"  {n:<10} {ep.value}" for n, ep in found.items()] or ["  (none)"]
+    lines += ["", "Your own: --controller some.module:factory or --controller path/to/file.py:factory;",
+              "the factory's contract is in teleop_mj/control/plugins.py and the README (\"Your own controller\")."]
+    return "\n".join(lines)

@@ -1,0 +1,208 @@
+"""Your own controller: a factory named on the command line, or installed as a plugin.
+
+A controller spec that is not a built-in name is one of
+
+    some.module:factory        a module on the Python path
+    path/to/file.py:factory    a Python file
+    name                       an installed plugin: an entry point of the group ``teleop_mj.controllers``
+
+The factory is called once per run as
+
+    factory(scenario, *, l_m, l_s, dt)
+
+with the resolved teleop_mj.scenario.Scenario, the rig's lever lengths l_m, l_s [m] (pivot to tip)
+and the control period dt [s]. It returns either
+
+* a controller: ``reset()`` and ``step(m: Measurement) -> (tau_m, tau_s)`` [N m], which sees both
+  sites at once (teleop_mj.control.controller.Measurement); it runs only on a wire
+  (channel.* all zero); or
+* two site halves ``(master, slave)`` (the contract in teleop_mj.control.sites), which run over the
+  scenario's channel.
+
+Optional attributes are logged when present: ``name``, ``u_P``, ``u_F``, ``d_P_hat``, ``d_F_hat``,
+``saturated`` (otherwise 0). The loop clips nothing: limit your torques to teleop.tau_max yourself.
+A factory or controller that cannot be loaded, lacks a method or returns the wrong kind of thing is
+refused before the run (ValueError: exit 2). One that returns the wrong shape, a non-finite torque,
+or raises during the run stops it (ControllerError: status "failed", exit 4, partial results kept).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import sys
+from importlib import metadata
+from pathlib import Path
+
+GROUP = "teleop_mj.controllers"
+
+
+class ControllerError(Exception):
+    """A user's controller misbehaved during a run (the loop stops with status "failed")."""
+
+    def __init__(self, t: float, message: str):
+        super().__init__(f"failed at t = {t:.4f} s: {message}")
+        self.t = t
+
+
+def installed() -> dict[str, metadata.EntryPoint]:
+    """The installed plugins: entry points of the group teleop_mj.controllers, by name."""
+    return {ep.name: ep for ep in metadata.entry_points(group=GROUP)}
+
+
+def is_spec(name: str) -> bool:
+    return ":" in name or name in installed()
+
+
+def load_factory(spec: str):
+    """The factory named by ``spec`` (see the module docstring); ValueError naming what is wrong."""
+    plugins = installed()
+    if spec in plugins:
+        try:
+            factory = plugins[spec].load()
+        except Exception as exc:  # a plugin that cannot import is the user's bug, not ours
+            raise ValueError(f"controller plugin {spec!r} ({plugins[spec].value}) cannot be loaded:"
+                             f" {type(exc).__name__}: {exc}") from None
+        return _callable(spec, factory)
+    where, colon, attr = spec.rpartition(":")
+    if not colon or not where or not attr:
+        raise ValueError(f"controller {spec!r}: give a built-in name, an installed plugin, module:factory or"
+                         " file.py:factory (see `teleop-mj controllers`)")
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_file():
+            raise ValueError(f"controller {spec!r}: no such file {where}")
+        mod_name = f"teleop_mj_user_{abs(hash(str(path.resolve())))}"
+        try:
+            spec_ = importlib.util.spec_from_file_location(mod_name, path)
+            module = importlib.util.module_from_spec(spec_)
+            sys.modules[mod_name] = module
+            spec_.loader.exec_module(module)
+        except Exception as exc:
+            raise ValueError(f"controller {spec!r}: {where} cannot be imported: {type(exc).__name__}: {exc}") from None
+    else:
+        try:
+            module = importlib.import_module(where)
+        except Exception as exc:
+            raise ValueError(f"controller {spec!r}: module {where!r} cannot be imported:"
+                             f" {type(exc).__name__}: {exc}") from None
+    if not hasattr(module, attr):
+        raise ValueError(f"controller {spec!r}: {where} has no attribute {attr!r}")
+    return _callable(spec, getattr(module, attr))
+
+
+def _callable(spec: str, factory):
+    if not callable(factory):
+        raise ValueError(f"controller {spec!r}: {type(factory).__name__} object is not callable: name a factory"
+                         " function factory(scenario, *, l_m, l_s, dt)")
+    return factory
+
+
+def make(spec: str, scenario, *, l_m: float, l_s: float, dt: float):
+    """Call the factory and check what it returns: a checked controller, or two checked site halves."""
+    factory = load_factory(spec)
+    try:
+        made = factory(scenario, l_m=l_m, l_s=l_s, dt=dt)
+    except Exception as exc:
+        raise ValueError(f"controller {spec!r}: the factory raised {type(exc).__name__}: {exc}") from None
+    if isinstance(made, tuple):
+        if len(made) != 2:
+            raise ValueError(f"controller {spec!r}: the factory returned a tuple of {len(made)}: return one"
+                             " controller or two site halves (master, slave)")
+        return tuple(CheckedHalf(spec, h, side) for h, side in zip(made, ("master", "slave")))
+    return CheckedController(spec, made)
+
+
+def _require(spec: str, obj, methods: tuple[str, ...], what: str) -> None:
+    missing = [m for m in methods if not callable(getattr(obj, m, None))]
+    if missing:
+        raise ValueError(f"controller {spec!r}: the {what} {type(obj).__name__} lacks {', '.join(missing)}()"
+                         " (see teleop_mj.control.plugins)")
+
+
+class CheckedController:
+    """A user's centralised controller, its every output checked (finite, two numbers)."""
+
+    def __init__(self, spec: str, inner):
+        _require(spec, inner, ("reset", "step"), "controller")
+        self.spec, self.inner = spec, inner
+        self.name = str(getattr(inner, "name", spec))
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    def reset(self) -> None:
+        try:
+            self.inner.reset()
+        except Exception as exc:
+            raise ValueError(f"controller {self.spec!r}: reset() raised {type(exc).__name__}: {exc}") from None
+
+    def step(self, m) -> tuple[float, float]:
+        try:
+            out = self.inner.step(m)
+        except Exception as exc:
+            raise ControllerError(m.t, f"controller {self.spec!r}: step() raised {type(exc).__name__}: {exc}") from exc
+        tau = _two_floats(out)
+        if tau is None:
+            raise ControllerError(m.t, f"controller {self.spec!r}: step() returned {out!r}: expected two finite"
+                                       " torques (tau_m, tau_s) in N m")
+        inner = self.inner
+        self.u_P = getattr(inner, "u_P", 0.0)
+        self.u_F = getattr(inner, "u_F", 0.0)
+        self.d_P_hat = getattr(inner, "d_P_hat", 0.0)
+        self.d_F_hat = getattr(inner, "d_F_hat", 0.0)
+        self.saturated = float(getattr(inner, "saturated", 0.0))
+        return tau
+
+
+def _two_floats(out):
+    try:
+        a, b = out
+        a, b = float(a), float(b)
+    except (TypeError, ValueError):
+        return None
+    return (a, b) if math.isfinite(a) and math.isfinite(b) else None
+
+
+class CheckedHalf:
+    """A user's site half (teleop_mj.control.sites), its payloads and torques checked."""
+
+    def __init__(self, spec: str, inner, side: str):
+        _require(spec, inner, ("reset", "send", "step"), f"{side} half")
+        if getattr(inner, "side", side) != side:
+            raise ValueError(f"controller {spec!r}: the {side} half says side = {inner.side!r}: return (master, slave)")
+        payload = getattr(inner, "PAYLOAD", None)
+        if not isinstance(payload, tuple) or not all(isinstance(p, str) for p in payload):
+            raise ValueError(f"controller {spec!r}: the {side} half needs PAYLOAD, a tuple of the names of what it sends")
+        self.spec, self.inner, self.side, self.PAYLOAD = spec, inner, side, payload
+        self.saturated = 0.0
+        for name in ("u_P", "u_F", "d_P_hat", "d_F_hat"):
+            setattr(self, name, 0.0)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def send(self, local) -> tuple:
+        try:
+            out = tuple(float(x) for x in self.inner.send(local))
+        except Exception as exc:
+            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() failed:"
+                                           f" {type(exc).__name__}: {exc}") from exc
+        if len(out) != len(self.PAYLOAD):
+            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() returned {len(out)} values,"
+                                           f" PAYLOAD names {len(self.PAYLOAD)}")
+        return out
+
+    def step(self, local, remote) -> float:
+        try:
+            tau = float(self.inner.step(local, remote))
+        except Exception as exc:
+            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} step() failed:"
+                                           f" {type(exc).__name__}: {exc}") from exc
+        if not math.isfinite(tau):
+            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} step() returned {tau}: expected a"
+                                           " finite torque in N m")
+        inner = self.inner
+        self.saturated = float(getattr(inner, "saturated", 0.0))
+        for name in ("u_P", "u_F", "d_P_hat", "d_F_hat"):
+            setattr(self, name, getattr(inner, name, 0.0))
+        return tau

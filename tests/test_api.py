@@ -1,0 +1,149 @@
+"""The public API (import teleop_mj as tm), the README's session, and user controllers (plugins)."""
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import teleop_mj as tm
+from teleop_mj.control import plugins
+from teleop_mj.control.sites import TwoSites
+from teleop_mj.result import SIGNALS
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = f"{ROOT}/scripts/my_controller.py:factory"
+SHORT = tm.preset("lift").replace({"sim.duration": 0.3})
+
+
+def test_the_namespace_is_small_and_lazy():
+    code = "import sys, teleop_mj; print('mujoco' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+    assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets",
+                               "simulate"}
+    for name in tm.__all__:
+        assert getattr(tm, name).__doc__, name
+
+
+def test_simulate_save_load_metrics_round_trip(tmp_path):
+    r = tm.simulate(SHORT, "endob", seed=0)
+    summary = r.save(tmp_path / "run")
+    back = tm.Result.load(tmp_path / "run")
+    for s in SIGNALS:
+        assert np.array_equal(back[s], r[s]), s
+    assert back.metrics() == summary["metrics"] == r.metrics()
+    with pytest.raises(ValueError, match="exists and is not empty"):
+        r.save(tmp_path / "run")
+
+
+def test_compare_is_the_same_as_separate_runs():
+    res = tm.compare(SHORT, ["endob", "baseline"], workers=1)
+    assert list(res) == ["endob", "baseline"]
+    assert np.array_equal(res["baseline"]["tau_s"], tm.simulate(SHORT, "baseline")["tau_s"])
+
+
+def test_bad_seed_is_refused():
+    with pytest.raises(ValueError, match="seed = -1: must be a non-negative integer"):
+        tm.simulate(SHORT, "endob", seed=-1)
+
+
+def test_load_scenario_from_a_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "paper"\n[body]\nM_e = 60.0\n')
+    sc = tm.load_scenario(f)
+    assert sc.body.M_e == 60.0 and sc.teleop.beta == 0.1
+
+
+def test_readme_session_runs_as_written(tmp_path):
+    """The README's "Python API" session, extracted from README.md and run in a fresh interpreter."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.index("<!-- api-session -->")
+    block = text[text.index("```python", start) + len("```python"): text.index("```", text.index("```python", start) + 9)]
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(block)], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+# ---------------------------------------------------------------- your own controller
+
+def test_the_example_controller_runs_over_a_wire_and_a_delayed_channel():
+    sc = tm.preset("lift").replace({"sim.duration": 3.0})
+    r = tm.simulate(sc, EXAMPLE)
+    assert r.status == "ok", r.message
+    assert r.metrics()["s_e_max_m"] > 0.05  # it lifts the body
+    d = tm.simulate(sc.replace({"channel.delay": 0.01}), EXAMPLE)
+    assert d.status == "ok" and d.network and d.channel["forward"]["delay_max_s"] == pytest.approx(0.01)
+
+
+def _write(tmp_path, body: str) -> str:
+    f = tmp_path / "ctl.py"
+    f.write_text(textwrap.dedent(body))
+    return f"{f}:factory"
+
+
+def test_a_centralised_controller_by_module_path(tmp_path, monkeypatch):
+    (tmp_path / "my_ctl_mod.py").write_text(textwrap.dedent("""
+        class Hold:
+            name = "hold"
+            def reset(self): pass
+            def step(self, m): return (0.5 + 8.0 * m.dq_m * 0 - 16 * m.q_m * 0, 0.5)
+        def factory(scenario, *, l_m, l_s, dt):
+            assert l_m == l_s == 0.5 and dt == 1e-4
+            return Hold()
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r = tm.simulate(SHORT, "my_ctl_mod:factory")
+    assert r.status == "ok" and r.controller == "hold" and np.all(r["tau_m"] == 0.5)
+
+
+@pytest.mark.parametrize("body, match", [
+    ("x = 1\n", "has no attribute 'factory'"),
+    ("factory = 3\n", "int object is not callable"),
+    ("def factory(scenario, *, l_m, l_s, dt):\n    raise RuntimeError('boom')\n", "the factory raised RuntimeError: boom"),
+    ("def factory(scenario, *, l_m, l_s, dt):\n    return object()\n", "lacks reset, step"),
+    ("def factory(scenario, *, l_m, l_s, dt):\n    return (1, 2, 3)\n", "returned a tuple of 3"),
+    ("import nonexistent_module_xyz\n", "cannot be imported: ModuleNotFoundError"),
+])
+def test_a_broken_factory_is_refused_before_the_run(tmp_path, body, match):
+    with pytest.raises(ValueError, match=match):
+        plugins.make(_write(tmp_path, body), SHORT, l_m=0.5, l_s=0.5, dt=1e-4)
+
+
+@pytest.mark.parametrize("ret, match", [("(float('nan'), 0.0)", "expected two finite torques"),
+                                        ("(1.0,)", "expected two finite torques"),
+                                        ("1 / 0", "step\\(\\) raised ZeroDivisionError")])
+def test_a_controller_that_misbehaves_mid_run_fails_with_partial_results(tmp_path, ret, match):
+    spec = _write(tmp_path, f"""
+        class C:
+            def reset(self): self.k = 0
+            def step(self, m):
+                self.k += 1
+                return (0.0, 0.0) if self.k < 100 else {ret}
+        def factory(scenario, *, l_m, l_s, dt):
+            return C()
+    """)
+    r = tm.simulate(SHORT, spec)
+    assert r.status == "failed" and len(r.t) == 99
+    assert r.message.startswith("failed at t = 0.0099 s: controller") and spec in r.message
+    assert __import__("re").search(match, r.message)
+
+
+def test_a_centralised_controller_is_refused_on_a_network(tmp_path):
+    spec = _write(tmp_path, """
+        class C:
+            def reset(self): pass
+            def step(self, m): return (0.0, 0.0)
+        def factory(scenario, *, l_m, l_s, dt):
+            return C()
+    """)
+    with pytest.raises(ValueError, match="is centralised .* cannot run over the network channel"):
+        tm.simulate(SHORT.replace({"channel.delay": 0.01}), spec)
+
+
+def test_site_halves_are_joined_by_the_channel():
+    from teleop_mj.control.registry import build
+
+    c = build(EXAMPLE, SHORT.replace({"channel.delay": 2e-3}), l_m=0.5, l_s=0.5, dt=1e-4)
+    assert isinstance(c, TwoSites) and c.forward.delay == 2e-3
