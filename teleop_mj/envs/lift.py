@@ -234,8 +234,9 @@ class LiftEnv(gym.Env):
         obs = np.array([m.q_m / Q_SCALE, m.dq_m / DQ_SCALE, m.f_h / self._f_scale[0], float(m.contact_h),
                         m.q_s / Q_SCALE, m.dq_s / DQ_SCALE, m.f_e / self._f_scale[1], float(m.contact_e),
                         min(m.t / sc.sim.duration, 1.0), phase])
-        if not (np.isfinite(obs).all() and self.observation_space.contains(obs)):  # a diverged state
-            obs = np.clip(np.nan_to_num(obs, nan=0.0), self.observation_space.low, self.observation_space.high)
+        low, high = self.observation_space.low, self.observation_space.high
+        if not ((obs >= low).all() and (obs <= high).all()):  # a diverged state (NaN fails too)
+            obs = np.clip(np.nan_to_num(obs, nan=0.0), low, high)
         return obs
 
     # ------------------------------------------------------------------ outputs
