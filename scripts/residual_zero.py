@@ -1,7 +1,7 @@
 """A residual policy of zeros on teleop_mj/Lift-v0 reproduces the base controller's run exactly.
 
     python scripts/residual_zero.py [--scenario lift] [--controller endob] [--duration 10] [--seed 0]
-                                    [--control-dt S] [--set KEY=VALUE]...     # ~15 s for the full 10 s
+                                    [--control-dt S] [--set KEY=VALUE]...   # ~2.5x one 10 s run
 
 Steps the Gymnasium environment through one episode with the action (0, 0) (action="residual"),
 runs teleop_mj.sim.simulate on the same scenario, controller and seed, and prints which signals are

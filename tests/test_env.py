@@ -3,6 +3,7 @@
 import math
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -53,7 +54,10 @@ def test_passes_gymnasiums_env_checker(action):
     from gymnasium.utils.env_checker import check_env
 
     env = make(action=action, control_dt=1e-3)
-    check_env(env.unwrapped, skip_render_check=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert not [str(w.message) for w in caught]  # the checker's complaints are warnings: none
     env.close()
 
 
