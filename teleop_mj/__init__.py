@@ -2,10 +2,13 @@
 
 The public API (teleop_mj.api): ``preset``, ``presets``, ``load_scenario``, ``controllers``,
 ``simulate``, ``compare``, ``Result``, ``Scenario``. Imported on first use, so ``import teleop_mj``
-stays light.
+stays light. Importing teleop_mj registers the Gymnasium environment ``teleop_mj/Lift-v0`` when
+Gymnasium is installed (teleop_mj.envs).
 """
 
 from importlib import import_module
+
+from teleop_mj import envs as _envs  # noqa: F401
 
 _API = ("Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets", "simulate")
 __all__ = list(_API)
