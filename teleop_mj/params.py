@@ -121,6 +121,31 @@ class Operator(Validated):
     s_ref_amp: float = param(0.2, "m", "amplitude of s_h^r = A (1 - e^-t), A (1 - e^(t - 2 t_turn))", ">=0")
     t_turn: float = param(5.0, "s", "time the desired path turns back down (one cycle lasts 2 t_turn)", ">0")
     cycles: int = param(1, "-", "how many times the desired path repeats (then it rests at 0)", ">=1")
+    # excitation added to s_h^r (teleop_mj.physics.operator.Excitation), for transparency measurements
+    excitation: str = param("none", "-", "signal added to the desired path: none, a Schroeder-phased multisine on"
+                            " the harmonics of exc_f_lo up to exc_f_hi (equal velocity per line), or a linear"
+                            " chirp exc_f_lo -> exc_f_hi",
+                            choices=("none", "multisine", "chirp"))
+    exc_f_lo: float = param(1.0, "Hz", "lowest excitation frequency (multisine: also the line spacing, period"
+                            " 1 / exc_f_lo)", ">0")
+    exc_f_hi: float = param(10.0, "Hz", "highest excitation frequency", ">0")
+    exc_amp: float = param(0.002, "m", "peak of the excitation (multisine: of its whole sum; chirp: its amplitude)",
+                           ">=0")
+    exc_t0: float = param(0.0, "s", "time the excitation starts (faded in over exc_fade)", ">=0")
+    exc_fade: float = param(0.5, "s", "fade-in (chirp: and fade-out) time of the excitation", ">=0")
+    exc_sweep: float = param(10.0, "s", "chirp: duration of the sweep (then the excitation rests at 0)", ">0")
+
+    def _check(self) -> None:
+        if self.excitation == "none":
+            return
+        if not self.exc_f_hi > self.exc_f_lo:
+            raise ValueError(f"operator.exc_f_hi = {self.exc_f_hi!r}: must be > operator.exc_f_lo = {self.exc_f_lo!r}")
+        if self.excitation == "multisine" and self.exc_f_hi / self.exc_f_lo > 1000:
+            raise ValueError(f"operator.exc_f_hi / operator.exc_f_lo = {self.exc_f_hi / self.exc_f_lo:g}: a multisine"
+                             " has one line per multiple of exc_f_lo; keep it <= 1000 lines (raise exc_f_lo)")
+        if self.excitation == "chirp" and 2 * self.exc_fade >= self.exc_sweep:
+            raise ValueError(f"operator.exc_fade = {self.exc_fade!r}: the chirp fades in and out within its sweep;"
+                             f" need 2 exc_fade < operator.exc_sweep = {self.exc_sweep!r}")
 
 
 @dataclass(frozen=True)
