@@ -10,8 +10,9 @@ gamma^2 = |S_uy|^2 / (S_uu S_yy) in [0, 1]: 1 where y is a linear function of u,
 nonlinearity or too little excitation enter. A point with gamma^2 < COHERENCE_MIN is marked
 unreliable (``FRF.reliable``) and left out of the figures.
 
-Periodic excitation (a multisine of period nperseg / fs) is analysed best with the boxcar window and
-no overlap: every line falls on a bin and nothing leaks. Hann with 50 % overlap suits a chirp.
+Periodic excitation (a multisine of period nperseg / fs) is analysed best with the boxcar window, no
+overlap and a constant detrend: every line falls on a bin and nothing leaks. Hann with 50 % overlap
+and a linear detrend suits a chirp or a drifting record.
 """
 
 from __future__ import annotations
@@ -32,8 +33,14 @@ def window(name: str, n: int) -> np.ndarray:
     raise ValueError(f"window {name!r}: choose hann or boxcar")
 
 
-def _detrend(seg: np.ndarray) -> np.ndarray:
-    """Remove the least-squares line of each row (the slow drift of a held operator path)."""
+def _detrend(seg: np.ndarray, kind: str) -> np.ndarray:
+    """Remove each row's mean ("constant") or least-squares line ("linear": a slow drift), or nothing."""
+    if kind == "none":
+        return seg
+    if kind == "constant":
+        return seg - seg.mean(axis=-1, keepdims=True)
+    if kind != "linear":
+        raise ValueError(f"detrend {kind!r}: choose linear, constant or none")
     n = seg.shape[-1]
     u = np.arange(n) - (n - 1) / 2.0
     mean = seg.mean(axis=-1, keepdims=True)
@@ -64,14 +71,19 @@ class Spectra:
     n_segments: int
 
 
-def welch(u, y, fs: float, nperseg: int, *, window_name: str = "hann", overlap: float = 0.5) -> Spectra:
-    """Welch auto- and cross-spectral densities of u and y sampled at fs [Hz]."""
+def welch(u, y, fs: float, nperseg: int, *, window_name: str = "hann", overlap: float = 0.5,
+          detrend: str = "linear") -> Spectra:
+    """Welch auto- and cross-spectral densities of u and y sampled at fs [Hz].
+
+    A linear detrend suits a windowed record with drift; on whole periods of a periodic signal it
+    would bias the lines (a sine over a period correlates with a ramp): use "constant" there.
+    """
     u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
     if u.shape != y.shape:
         raise ValueError(f"u and y differ in length ({len(u)} and {len(y)} samples)")
     w = window(window_name, nperseg)
-    U = np.fft.rfft(_detrend(segments(u, nperseg, overlap)) * w, axis=-1)
-    Y = np.fft.rfft(_detrend(segments(y, nperseg, overlap)) * w, axis=-1)
+    U = np.fft.rfft(_detrend(segments(u, nperseg, overlap), detrend) * w, axis=-1)
+    Y = np.fft.rfft(_detrend(segments(y, nperseg, overlap), detrend) * w, axis=-1)
     scale = 1.0 / (fs * (w @ w))
     one_sided = np.full(U.shape[-1], 2.0)
     one_sided[0] = 1.0
@@ -107,9 +119,10 @@ class FRF:
         return FRF(f=self.f[mask], H=self.H[mask], coherence=self.coherence[mask])
 
 
-def h1(u, y, fs: float, nperseg: int, *, window_name: str = "hann", overlap: float = 0.5) -> FRF:
+def h1(u, y, fs: float, nperseg: int, *, window_name: str = "hann", overlap: float = 0.5,
+       detrend: str = "linear") -> FRF:
     """H1 estimate of y / u: S_uy / S_uu, with the coherence |S_uy|^2 / (S_uu S_yy)."""
-    sp = welch(u, y, fs, nperseg, window_name=window_name, overlap=overlap)
+    sp = welch(u, y, fs, nperseg, window_name=window_name, overlap=overlap, detrend=detrend)
     tiny = np.finfo(float).tiny
     H = sp.S_uy / np.maximum(sp.S_uu, tiny)
     coh = np.abs(sp.S_uy) ** 2 / np.maximum(sp.S_uu * sp.S_yy, tiny)

@@ -23,7 +23,8 @@ The experiment, for one controller and one condition:
   perturbations at harmonics of 0.5 Hz, sensor noise with the same seed, the start transient)
   cancels: only the response to the excitation is left, and the coherence measures its
   nonlinearity;
-* H1 estimates over whole multisine periods (boxcar window, no overlap: every line on a bin),
+* H1 estimates over whole multisine periods (boxcar window, no overlap, mean removed: every line
+  on a bin, nothing leaks),
   after one settling period, read at the multisine's lines only.
 
 A point with coherence < teleop_mj.analysis.spectra.COHERENCE_MIN (of Z_t or Z_e) is unreliable: it
@@ -106,7 +107,7 @@ def estimate(excited, reference) -> dict[str, FRF]:
 
     F_h, V_m = -diff("f_h"), excited.l_m * diff("dq_m")
     F_e, V_s = diff("f_e"), excited.l_s * diff("dq_s")
-    kw = dict(window_name="boxcar", overlap=0.0)
+    kw = dict(window_name="boxcar", overlap=0.0, detrend="constant")
     z_t, z_e = h1(V_m, F_h, fs, nper, **kw), h1(V_s, F_e, fs, nper, **kw)
     lines = np.rint(multisine_lines(op.exc_f_lo, op.exc_f_hi) / op.exc_f_lo).astype(int)
     z_t, z_e = z_t.at(lines), z_e.at(lines)

@@ -23,7 +23,7 @@ class OutputError(ValueError):
     """Bad --out: exists and is not empty, is a file, or cannot be written."""
 
 
-RESULT_MARKERS = ("summary.json", "comparison.json")
+RESULT_MARKERS = ("summary.json", "comparison.json", "transparency.json")
 
 
 def check_out(out: Path, *, force: bool) -> None:

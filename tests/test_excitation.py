@@ -1,0 +1,91 @@
+"""operator.excitation: the signal added to the desired path s_h^r, and "none" leaving runs unchanged."""
+
+import math
+
+import numpy as np
+import pytest
+
+from teleop_mj.params import Operator
+from teleop_mj.physics.operator import Excitation, base_path, desired_path, multisine_lines
+from teleop_mj.scenario import preset
+from teleop_mj.sim import simulate
+
+LIFT = preset("lift")
+
+
+def test_none_is_the_papers_path_exactly():
+    op = Operator()
+    for t in (0.0, 0.3, 4.999, 5.0, 7.2, 10.0, 12.0):
+        A, T = op.s_ref_amp, op.t_turn
+        if t < T:
+            want = (A - A * math.exp(-t), A * math.exp(-t), -A * math.exp(-t))
+        elif t < 2 * T:
+            e = A * math.exp(t - 2 * T)
+            want = (A - e, -e, -e)
+        else:
+            want = (0.0, 0.0, 0.0)
+        assert desired_path(op, t) == want == base_path(op, t)
+
+
+def test_none_leaves_a_run_bit_identical_whatever_the_other_excitation_keys():
+    sc = LIFT.replace({"sim.duration": 0.3})
+    other = sc.replace({"operator.exc_amp": 0.01, "operator.exc_f_lo": 3.0, "operator.exc_f_hi": 30.0,
+                        "operator.exc_t0": 0.0, "operator.exc_fade": 0.0})
+    a, b = simulate(sc, "endob"), simulate(other, "endob")
+    for k in a.signals:
+        assert np.array_equal(a[k], b[k]), k
+
+
+def test_the_plant_adds_the_excitation_to_the_logged_desired_path():
+    sc = LIFT.replace({"sim.duration": 0.3, "operator.excitation": "multisine", "operator.exc_t0": 0.05,
+                       "operator.exc_fade": 0.1})
+    r = simulate(sc, "endob")
+    ex = Excitation(sc.operator)
+    want = np.array([base_path(sc.operator, t)[0] + ex(t)[0] for t in r.t])
+    assert np.allclose(r["s_h_ref"], want, rtol=0, atol=1e-15)
+    assert np.abs(r["s_h_ref"] - [base_path(sc.operator, t)[0] for t in r.t]).max() > 1e-4
+
+
+@pytest.mark.parametrize("kind", ["multisine", "chirp"])
+def test_derivatives_are_those_of_the_signal(kind):
+    """dx and ddx match central differences of x, through the fades too (eq. (4)'s feedforward)."""
+    op = Operator(excitation=kind, exc_t0=0.2, exc_fade=0.3, exc_sweep=2.0, exc_f_lo=1.0, exc_f_hi=8.0)
+    ex = Excitation(op)
+    h = 1e-5
+    for t in np.linspace(0.0, 2.5, 251):
+        x, dx, ddx = ex(t)
+        xp, xm = ex(t + h)[0], ex(t - h)[0]
+        assert dx == pytest.approx((xp - xm) / (2 * h), abs=1e-6 * max(1.0, abs(dx)) + 1e-9)
+        dxp, dxm = ex(t + h)[1], ex(t - h)[1]
+        assert ddx == pytest.approx((dxp - dxm) / (2 * h), abs=1e-5 * max(1.0, abs(ddx)) + 1e-7)
+    assert ex(0.1) == (0.0, 0.0, 0.0)  # before exc_t0
+    if kind == "chirp":
+        assert ex(2.3) == (0.0, 0.0, 0.0)  # after the sweep
+
+
+def test_multisine_peak_lines_and_amplitudes():
+    op = Operator(excitation="multisine", exc_amp=1e-3, exc_f_lo=0.5, exc_f_hi=10.0, exc_fade=0.0)
+    ex = Excitation(op)
+    fs, period = 2000, 2.0
+    t = np.arange(int(fs * period)) / fs
+    x = np.array([ex(ti)[0] for ti in t])
+    assert np.abs(x).max() == pytest.approx(1e-3, rel=2e-3)
+    X = np.abs(np.fft.rfft(x)) * 2 / len(x)
+    k = np.rint(multisine_lines(0.5, 10.0) / 0.5).astype(int)
+    assert np.allclose(k, np.arange(1, 21))
+    # equal velocity per line: amplitude ~ 1/k, and nothing off the lines
+    assert np.allclose(X[k] * k, X[k[0]], rtol=1e-9)
+    off = np.setdiff1d(np.arange(len(X)), k)
+    assert X[off].max() < 1e-12
+
+
+@pytest.mark.parametrize("overrides, key", [
+    ({"operator.excitation": "square"}, "operator.excitation"),
+    ({"operator.excitation": "multisine", "operator.exc_f_hi": 1.0}, "operator.exc_f_hi"),
+    ({"operator.excitation": "multisine", "operator.exc_f_lo": 0.001}, "operator.exc_f_hi / operator.exc_f_lo"),
+    ({"operator.excitation": "chirp", "operator.exc_fade": 3.0, "operator.exc_sweep": 5.0}, "operator.exc_fade"),
+    ({"operator.exc_amp": -1e-3}, "operator.exc_amp"),
+])
+def test_bad_excitation_keys_are_refused_naming_the_key(overrides, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        LIFT.replace(overrides)
