@@ -9,6 +9,8 @@ Windows:
   tiny sink depth before it truly lifts.
 ``e_P_settle_s``, ``e_F_settle_s``: how fast the start transient converges, the time from which
 |e_P| < 5e-8 m (|e_F| < 1e-4 N, the paper's bounds) holds until lift-off (or the first turn).
+e_P is the controller's error (its kinematics, nominal.kinematics), e_P_tip the physical one between
+the plant's tips (teleop_mj.result); both get max and RMS per window.
 A run of several operator cycles (``operator.cycles``) also gets per-cycle metrics.
 """
 
@@ -114,7 +116,7 @@ def _settle(t: np.ndarray, e: np.ndarray, bound: float, end: float) -> float | N
 
 def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str) -> dict:
     m = {}
-    for sig in ("e_P", "e_F"):
+    for sig in ("e_P", "e_P_tip", "e_F"):
         m[f"{sig}_max_{wname}"], m[f"{sig}_rms_{wname}"] = _max_rms(result[sig], mask)
     m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)[1]
     m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)[1]
@@ -135,7 +137,7 @@ def _per_cycle(result, w: dict, both: np.ndarray) -> list[dict]:
              "lift_off_s": mine[0][0] if mine else None, "touch_down_s": mine[0][1] if mine else None,
              "s_e_max_m": float(result["s_e"][span].max()), "f_e_max_N": float(result["f_e"][span].max()),
              "saturated_fraction": float(result["saturated"][span].mean())}
-        for sig in ("e_P", "e_F"):
+        for sig in ("e_P", "e_P_tip", "e_F"):
             c[f"{sig}_max_lifted"], c[f"{sig}_rms_lifted"] = _max_rms(result[sig], w["lifted"] & span)
         out.append(c)
     return out

@@ -179,6 +179,9 @@ class Nominal(Validated):
     K_hn: float = param(28683.0, "N/m", "hand-master contact stiffness", ">0")
     D_en: float = param(20.0, "N s/m", "slave-body contact damping", ">0")
     K_en: float = param(30000.0, "N/m", "slave-body contact stiffness", ">0")
+    kinematics: str = param("linear", "-", "the controller's kinematic map in eqs. (7), (10)-(14): the paper's"
+                            " s = l q, or the lever's s = l sin q with Jacobian l cos q (the plant's own geometry is"
+                            " plant.kinematics)", choices=("linear", "sine"))
 
 
 @dataclass(frozen=True)

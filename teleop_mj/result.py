@@ -3,10 +3,15 @@
 Signals (SI units; s_* in m, f_* in N, tau_* in N m, u_P in m/s^2, u_F in N/s):
 
     t, s_h, s_h_ref, s_m, s_s, s_e, f_h, f_e, e_P, de_P, e_F, u_P, u_F, tau_m, tau_s,
-    d_P, d_P_hat, d_F, d_F_hat, contact_h, contact_e, saturated (0/1), and q_m, dq_m, q_s, dq_s, ds_e.
+    d_P, d_P_hat, d_F, d_F_hat, contact_h, contact_e, saturated (0/1), q_m, dq_m, q_s, dq_s, ds_e,
+    and s_m_tip, s_s_tip, e_P_tip.
 
-s_m = l_m q_m and s_s = l_s q_s are the paper's nominal kinematics (what the controller uses);
-e_P, de_P, e_F are the true tracking errors of eq. (7). The true lumped disturbances come from the
+s_m, s_s are the tips in the controller's kinematics (nominal.kinematics: the paper's s = l q by
+default, or s = l sin q); e_P, de_P, e_F are the tracking errors of eq. (7) in them, the error the
+controller regulates and the paper's bound is about. s_m_tip, s_s_tip are the heights above rest
+of the points where the plant's contact law acts (on the geometric plant the MuJoCo sites
+master_tip_site, slave_tip_site, at exactly l sin q; on the ideal plant, and the reference ODE,
+the paper's l q), and e_P_tip = s_m_tip - alpha s_s_tip is the physical position error. The true lumped disturbances come from the
 simulated motion (MODEL_NOTES): d_P = dde_P - u_P' - f_1n and d_F = de_F - u_F' - f_2n, with the
 derivatives as forward differences over the control step (exactly what the observers see) and
 u' the virtual inputs the applied (clipped) torques produce. d_F, like d_F_hat, is 0 unless both
@@ -28,11 +33,11 @@ LOG_COLUMNS = ("t", "s_h", "s_h_ref", "q_m", "dq_m", "q_s", "dq_s", "s_e", "ds_e
                "u_P", "u_F", "tau_m", "tau_s", "d_P_hat", "d_F_hat", "contact_h", "contact_e", "saturated")
 
 # the next control step's values, appended to each logged row (forward differences under decimation)
-NEXT_COLUMNS = ("dq_m_next", "dq_s_next", "f_h_next", "f_e_next")
+NEXT_COLUMNS = ("dq_m_next", "dq_s_next", "f_h_next", "f_e_next", "q_m_next", "q_s_next")
 
 SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_P", "e_F", "u_P", "u_F",
            "tau_m", "tau_s", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h", "contact_e", "saturated",
-           "q_m", "dq_m", "q_s", "dq_s", "ds_e")
+           "q_m", "dq_m", "q_s", "dq_s", "ds_e", "s_m_tip", "s_s_tip", "e_P_tip")
 
 FLAGS = ("contact_h", "contact_e", "saturated")
 
@@ -90,7 +95,9 @@ class Result:
         control_dt = scenario.sim.dt * scenario.sim.steps_per_control
         if rows.shape[1] not in (len(LOG_COLUMNS), len(LOG_COLUMNS) + len(NEXT_COLUMNS)):
             raise ValueError(f"log rows have {rows.shape[1]} columns: expected LOG_COLUMNS (+ NEXT_COLUMNS)")
-        sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt)
+        # a plant that does not say how its tips move (the reference ODE) has the paper's s = l q
+        sig = derive(raw, scenario, l_m=plant.l_m, l_s=plant.l_s, control_dt=control_dt,
+                     tip_map=getattr(plant, "tip_map", "linear"))
         return cls(signals=sig, scenario=scenario, controller=controller, control_dt=control_dt, steps=steps,
                    wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, status=status, message=message,
                    stop_signal=stop_signal, s_e0=plant.s_e0,
@@ -121,19 +128,31 @@ class Result:
         return dataclasses.replace(self, **kw)
 
 
-def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float) -> dict[str, np.ndarray]:
-    """All SIGNALS from the logged columns."""
+def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float,
+           tip_map: str = "linear") -> dict[str, np.ndarray]:
+    """All SIGNALS from the logged columns; ``tip_map`` is how the plant's tips move ("sine": l sin q)."""
     alpha, beta = scenario.teleop.alpha, scenario.teleop.beta
     md = NominalModel(n=scenario.nominal, alpha=alpha, beta=beta, l_m=l_m, l_s=l_s)
     s = dict(raw)
-    s["s_m"] = l_m * raw["q_m"]
-    s["s_s"] = l_s * raw["q_s"]
+    q_m, q_s = raw["q_m"], raw["q_s"]
+    if md.sine:
+        s["s_m"], s["s_s"] = md.positions(q_m, q_s)
+        J_m, J_s = md.jacobians(q_m, q_s)
+        s["de_P"] = J_m * raw["dq_m"] - alpha * J_s * raw["dq_s"]
+        J_m, J_s = md.jacobians(raw["q_m_next"], raw["q_s_next"])
+        de_P_next = J_m * raw["dq_m_next"] - alpha * J_s * raw["dq_s_next"]
+    else:
+        s["s_m"] = l_m * q_m
+        s["s_s"] = l_s * q_s
+        s["de_P"] = l_m * raw["dq_m"] - alpha * l_s * raw["dq_s"]
+        de_P_next = l_m * raw["dq_m_next"] - alpha * l_s * raw["dq_s_next"]
     s["e_P"] = s["s_m"] - alpha * s["s_s"]
-    s["de_P"] = l_m * raw["dq_m"] - alpha * l_s * raw["dq_s"]
     s["e_F"] = raw["f_h"] + beta * raw["f_e"]
-    f_1n, f_2n = md.f_n(raw["q_m"], raw["dq_m"], raw["q_s"], raw["dq_s"], raw["f_h"], raw["f_e"])
-    u_P_applied, u_F_applied = md.virtual(raw["tau_m"], raw["tau_s"])
-    de_P_next = l_m * raw["dq_m_next"] - alpha * l_s * raw["dq_s_next"]
+    tip = np.sin if tip_map == "sine" else (lambda q: q)
+    s["s_m_tip"], s["s_s_tip"] = l_m * tip(q_m), l_s * tip(q_s)
+    s["e_P_tip"] = s["s_m_tip"] - alpha * s["s_s_tip"]
+    f_1n, f_2n = md.f_n(q_m, raw["dq_m"], q_s, raw["dq_s"], raw["f_h"], raw["f_e"])
+    u_P_applied, u_F_applied = md.virtual(raw["tau_m"], raw["tau_s"], q_m, q_s)
     e_F_next = raw["f_h_next"] + beta * raw["f_e_next"]
     s["d_P"] = (de_P_next - s["de_P"]) / control_dt - u_P_applied - f_1n
     both = (raw["contact_h"] > 0) & (raw["contact_e"] > 0)

@@ -112,8 +112,8 @@ def _run_in_worker(args) -> tuple[str, dict]:
 
 # metrics shown in comparison.md and in the CLI's summary table, with their units
 TABLE = (
-    ("e_P_max_lifted", "m"), ("e_P_rms_lifted", "m"), ("e_F_max_lifted", "N"), ("e_F_rms_lifted", "N"),
-    ("e_P_max_after_1s", "m"), ("e_F_max_after_1s", "N"), ("e_P_settle_s", "s"), ("e_F_settle_s", "s"),
+    ("e_P_max_lifted", "m"), ("e_P_rms_lifted", "m"), ("e_P_tip_max_lifted", "m"), ("e_F_max_lifted", "N"),
+    ("e_F_rms_lifted", "N"), ("e_P_max_after_1s", "m"), ("e_P_tip_max_after_1s", "m"), ("e_F_max_after_1s", "N"), ("e_P_settle_s", "s"), ("e_F_settle_s", "s"),
     ("d_P_est_rms_lifted", "m/s^2"),
     ("d_F_est_rms_lifted", "N/s"), ("lift_off_s", "s"), ("touch_down_s", "s"), ("s_e_max_m", "m"),
     ("f_e_max_N", "N"), ("tau_m_absmax", "N m"), ("tau_s_absmax", "N m"), ("tau_m_total_variation", "N m"),

@@ -92,7 +92,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
             if k % N == 0:
                 j = k // N
                 if decimated and len(log) % width:  # close the row logged at the previous control step
-                    extend((st.dq_m, st.dq_s, st.f_h, st.f_e))
+                    extend((st.dq_m, st.dq_s, st.f_h, st.f_e, st.q_m, st.q_s))
                 if noisy:
                     if j % NOISE_BLOCK == 0:
                         noise = (rng.standard_normal((NOISE_BLOCK, 6)) * sigma).tolist()
@@ -132,7 +132,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
         message = f"interrupted by {stop_signal} at t = {p.t:.4f} s"
     wall = time.perf_counter() - wall0
     if len(log) % width:  # the last row: close it with the state the run ended in
-        extend((st.dq_m, st.dq_s, st.f_h, st.f_e))
+        extend((st.dq_m, st.dq_s, st.f_h, st.f_e, st.q_m, st.q_s))
     if status == "ok" and progress is not None:
         progress(1.0)
     rows = np.frombuffer(log, dtype=np.float64).reshape(-1, width)

@@ -159,3 +159,32 @@ def test_log_limits_show_a_curve_that_is_mostly_exact_zeros():
     e = np.r_[600.0, np.full(999, F.FLOOR)]  # e.g. |d_F_hat - d_F| while contact is lost
     lo, hi = F._log_limits([e], bound=None)
     assert lo == F.FLOOR and hi >= 900
+
+
+def _legend_labels(fig) -> list[str]:
+    return [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+@pytest.mark.parametrize("e_F, listed", [(1e-5, True), (3e-2, False)])
+def test_the_figure_legend_lists_the_papers_bound_only_when_its_line_is_on_the_scale(e_F, listed):
+    """Fig. 6 with |e_F| near 1e-5 N shows the 1e-4 N bound; with |e_F| ~ 3e-2 N the log axis starts
+    above it, so neither the line nor its legend entry is drawn."""
+    r = _synthetic()
+    r.signals["e_F"] = e_F * (1.5 + np.cos(3 * r.t))
+    fig = F.make_figure("fig6_force_tracking.png", {"endob": r}, compare=False)
+    ax = next(a for a in fig.axes if "e_F" in a.get_ylabel())
+    lo, hi = ax.get_ylim()
+    assert bool(lo <= 1e-4 <= hi) is listed
+    assert ("paper's bound" in _legend_labels(fig)) is listed
+    bound_lines = [ln for ln in ax.get_lines() if ln.get_linestyle() == F.BOUND["ls"]]
+    assert bool(bound_lines) is listed
+
+
+def test_fig5_draws_the_tip_error_beside_the_controllers_error():
+    r = _synthetic()
+    r.signals["e_P_tip"] = 1e-3 * np.ones_like(r.t)
+    fig = F.make_figure("fig5_position_tracking.png", {"endob": r}, compare=False)
+    ax = next(a for a in fig.axes if "e_P" in a.get_ylabel())
+    assert any("tip" in t.get_text() for t in ax.get_legend().get_texts())
+    assert any(np.allclose(ln.get_ydata(), 1e-3) for ln in ax.get_lines())
+    assert ax.get_ylim()[1] >= 1e-3

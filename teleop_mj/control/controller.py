@@ -12,6 +12,7 @@ teleop_mj.sim checks them before a run starts.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -95,21 +96,36 @@ class BilateralTSM:
                    g.c_1, g.gamma, 2.0 - g.gamma, 1.0 / (g.c_1 * g.gamma), g.K_P, g.eta_1, g.rho_1,
                    g.eta_2, g.rho_2, g.K_F,
                    tau_m_uP, tau_m_uF, tau_s_uP, tau_s_uF, self.tau_max)
+        # nominal.kinematics = "sine": s = l sin q, J = l cos q (NominalModel documents the derivation)
+        self._sine = md.sine
+        self._ks = (md.alpha, n.D_hn, md.beta * n.D_en)
 
     def step(self, m: Measurement) -> tuple[float, float]:
         (l_m, l_s, al_s, beta, bmq, bmdq, gm, inv_am, bsq, bsdq, gs, inv_as, Dl_m, bDl_s,
          c_1, gamma, gamma2, inv_c1g, K_P, eta_1, rho_1, eta_2, rho_2, K_F,
          tm_uP, tm_uF, ts_uP, ts_uF, lim) = self._k
         q_m, dq_m, q_s, dq_s, f_h, f_e = m.q_m, m.dq_m, m.q_s, m.dq_s, m.f_h, m.f_e
-        # tracking errors, eq. (7), with the nominal kinematics s = l q
-        e_P = l_m * q_m - al_s * q_s
-        de_P = l_m * dq_m - al_s * dq_s
         e_F = f_h + beta * f_e
-        # f_1n, f_2n of eqs. (10), (12) (NominalModel.f_n)
-        mt = (f_h * l_m + bmq * q_m + bmdq * dq_m + gm) * inv_am
-        st = (f_e * l_s + bsq * q_s + bsdq * dq_s + gs) * inv_as
-        f_1n = al_s * st - l_m * mt
-        f_2n = -Dl_m * mt - bDl_s * st
+        sine = self._sine
+        if sine:  # eqs. (7), (10), (12) with s = l sin q, J = l cos q (NominalModel.f_n)
+            alpha, D_hn, bD_en = self._ks
+            sin_m, cos_m, sin_s, cos_s = math.sin(q_m), math.cos(q_m), math.sin(q_s), math.cos(q_s)
+            J_m, J_s = l_m * cos_m, l_s * cos_s
+            e_P = l_m * sin_m - al_s * sin_s
+            de_P = J_m * dq_m - alpha * J_s * dq_s
+            acc_m = J_m * (f_h * J_m + bmq * q_m + bmdq * dq_m + gm) * inv_am + l_m * sin_m * dq_m * dq_m
+            acc_s = J_s * (f_e * J_s + bsq * q_s + bsdq * dq_s + gs) * inv_as + l_s * sin_s * dq_s * dq_s
+            f_1n = alpha * acc_s - acc_m
+            f_2n = -D_hn * acc_m - bD_en * acc_s
+        else:
+            # tracking errors, eq. (7), with the nominal kinematics s = l q
+            e_P = l_m * q_m - al_s * q_s
+            de_P = l_m * dq_m - al_s * dq_s
+            # f_1n, f_2n of eqs. (10), (12) (NominalModel.f_n)
+            mt = (f_h * l_m + bmq * q_m + bmdq * dq_m + gm) * inv_am
+            st = (f_e * l_s + bsq * q_s + bsdq * dq_s + gs) * inv_as
+            f_1n = al_s * st - l_m * mt
+            f_2n = -Dl_m * mt - bDl_s * st
 
         obs_P, obs_F = self.observer_P, self.observer_F
         d_P_hat = obs_P.estimate(de_P) if obs_P is not None else 0.0
@@ -136,13 +152,16 @@ class BilateralTSM:
         # torque map (14) (NominalModel.torques), then the motor limits
         tau_m = tm_uP * u_P + tm_uF * u_F
         tau_s = ts_uP * u_P + ts_uF * u_F
+        if sine:  # the map's l becomes J = l cos q
+            tau_m /= cos_m
+            tau_s /= cos_s
         sat = tau_m > lim or tau_m < -lim or tau_s > lim or tau_s < -lim
         u_P_applied, u_F_applied = u_P, u_F
         if sat:
             tau_m = lim if tau_m > lim else (-lim if tau_m < -lim else tau_m)
             tau_s = lim if tau_s > lim else (-lim if tau_s < -lim else tau_s)
             # the observers see what the clipped torques really produce, eqs. (11), (13)
-            u_P_applied, u_F_applied = self.model.virtual(tau_m, tau_s)
+            u_P_applied, u_F_applied = self.model.virtual(tau_m, tau_s, q_m, q_s)
         if obs_P is not None:
             obs_P.update(u_P_applied + f_1n)
         if in_contact and obs_F is not None:

@@ -9,7 +9,8 @@ Result); :func:`_draw_panel` draws any panel for one run or for several:
 Error panels (e_P, e_F, estimation errors) plot log |e| with a floor (FLOOR), in both modes: e_P
 spans 1e-12 m (ENDOB, converged) to mm (touch-down), and its converged sign flips every few
 steps, so a linear or symlog axis shows either nothing or a solid band. The paper's claimed
-bounds (5e-8 m, 1e-4 N) are drawn as reference lines. The lifted window (metrics.windows) is
+bounds (5e-8 m, 1e-4 N) are drawn as reference lines, and named in the legend only when the line
+is on the plotted scale. The lifted window (metrics.windows) is
 shaded and the turn of the desired hand path (t = 5 s) is marked.
 
 Figures are ``matplotlib.figure.Figure`` objects on an Agg canvas (no pyplot state), closed
@@ -94,7 +95,10 @@ SPECS: dict[str, tuple[str, tuple[Panel, ...]]] = {
     "fig5_position_tracking.png": ("Fig. 5  Position tracking", (
         Panel("(a) position [m]", (sig("s_m"), sig("s_s"),
                                    Curve(r"$\alpha\, s_s$", lambda r: r.scenario.teleop.alpha * r["s_s"]))),
-        Panel(r"(b) $|e_P|$ [m]", (sig("e_P"),), error=True, bound=5e-8))),
+        Panel(r"(b) $|e_P|$, $|e_P^{tip}|$ [m]",
+              (Curve(r"$e_P$ (controller's kinematics)", lambda r: r["e_P"]),
+               Curve(r"$e_P^{tip}$ (tips: $s_m^{tip} - \alpha s_s^{tip}$)", lambda r: r["e_P_tip"])),
+              error=True, bound=5e-8))),
     "fig6_force_tracking.png": ("Fig. 6  Force tracking", (
         Panel(r"(a) $f_e$ [N]", (sig("f_e"), Curve(r"$-f_h/\beta$ (right axis: $f_h$)",
                                                    lambda r: -r["f_h"] / r.scenario.teleop.beta)), twin_f_h=True),
@@ -154,8 +158,9 @@ def _turns_in(result) -> np.ndarray:
     return tt[(tt >= result.t[0]) & (tt <= result.t[-1])]
 
 
-def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compare: bool) -> None:
-    """Every curve of ``panel`` for every run, the shading and marks, and a legend of the curves."""
+def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compare: bool) -> bool:
+    """Every curve of ``panel`` for every run, the shading and marks, and a legend of the curves.
+    Returns whether the panel shows the paper's bound (its line within the axis limits)."""
     first = next(iter(results.values()))
     for a, b in _spans(first.t, metrics.windows(first)["lifted"]):
         ax.axvspan(a, b, zorder=0, **SHADE)
@@ -173,10 +178,13 @@ def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compar
     if panel.limit:
         for s in (1, -1):
             ax.axhline(s * first.scenario.teleop.tau_max, zorder=1, **LIMIT)
+    bound_shown = False
     if panel.error:
         ax.set_yscale("log")
-        ax.set_ylim(*_log_limits(drawn, panel.bound))
-        if panel.bound:
+        lo, hi = _log_limits(drawn, panel.bound)
+        ax.set_ylim(lo, hi)
+        bound_shown = bool(panel.bound) and lo <= panel.bound <= hi
+        if bound_shown:
             ax.axhline(panel.bound, zorder=1, **BOUND)
     if panel.symlog:  # linear up to the decade above the typical size: the spikes go logarithmic
         v = np.abs(np.concatenate(drawn))
@@ -193,10 +201,11 @@ def _draw_panel(ax, panel: Panel, results: dict, colours: dict[str, str], compar
         ax.legend(handles=[Line2D([], [], color="0.3" if compare else CURVE_COLOURS[i % len(CURVE_COLOURS)],
                                   ls=LINE_STYLES[i % len(LINE_STYLES)], lw=1.5, label=c.label)
                            for i, c in enumerate(panel.curves)], loc="best", framealpha=0.85, handlelength=2.6)
+    return bound_shown
 
 
-def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare: bool) -> None:
-    """Below the panels: the controllers (compare), the shading and the reference lines."""
+def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare: bool, bound_shown: bool) -> None:
+    """Below the panels: the controllers (compare), the shading and the reference lines drawn."""
     first = next(iter(results.values()))
     h = [Line2D([], [], color=colours[n], lw=2.2, label=n) for n in results] if compare else []
     if metrics.windows(first)["lifted"].any():
@@ -205,7 +214,7 @@ def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare:
     if len(shown):
         h.append(Line2D([], [], label=f"turn of $s_h^r$ (t = {', '.join(f'{x:g}' for x in shown[:3])}"
                                       f"{', ...' if len(shown) > 3 else ''} s)", **TURN))
-    if any(p.bound for p in panels):
+    if bound_shown:
         h.append(Line2D([], [], label="paper's bound", **BOUND))
     if any(p.limit for p in panels):
         h.append(Line2D([], [], label=rf"$\pm\tau_{{max}}$ = $\pm${first.scenario.teleop.tau_max:g} N m", **LIMIT))
@@ -214,26 +223,32 @@ def _figure_legend(fig, panels, results: dict, colours: dict[str, str], compare:
                    columnspacing=1.4)
 
 
-def _write(results: dict, folder: Path, compare: bool) -> list[Path]:
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+def make_figure(fname: str, results: dict, compare: bool) -> Figure:
+    """Figure ``fname`` (one of FIGURES) of ``results`` ({controller name: Result}), on an Agg canvas."""
+    title, panels = SPECS[fname]
     colours = controller_colours(results)
     first = next(iter(results.values()))
     scenarios = ", ".join(dict.fromkeys(r.scenario.name for r in results.values()))
     who = " vs ".join(results) if compare else first.controller
+    fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ncols = 2 if len(panels) > 2 else 1
+    grid = fig.subplots(-(-len(panels) // ncols), ncols, sharex=True, squeeze=False)
+    shown = [_draw_panel(ax, panel, results, colours, compare) for ax, panel in zip(grid.ravel(order="F"), panels)]
+    for ax in grid[-1]:
+        ax.set_xlabel("t [s]")
+    _figure_legend(fig, panels, results, colours, compare, any(shown))
+    fig.suptitle(f"{title}  -  scenario '{scenarios}', {who}")
+    return fig
+
+
+def _write(results: dict, folder: Path, compare: bool) -> list[Path]:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
     paths = []
     with matplotlib.rc_context(STYLE):
-        for fname, (title, panels) in SPECS.items():
-            fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
-            FigureCanvasAgg(fig)
-            ncols = 2 if len(panels) > 2 else 1
-            grid = fig.subplots(-(-len(panels) // ncols), ncols, sharex=True, squeeze=False)
-            for ax, panel in zip(grid.ravel(order="F"), panels):
-                _draw_panel(ax, panel, results, colours, compare)
-            for ax in grid[-1]:
-                ax.set_xlabel("t [s]")
-            _figure_legend(fig, panels, results, colours, compare)
-            fig.suptitle(f"{title}  -  scenario '{scenarios}', {who}")
+        for fname in SPECS:
+            fig = make_figure(fname, results, compare)
             path = folder / fname
             fig.savefig(path, dpi=DPI)
             fig.clear()

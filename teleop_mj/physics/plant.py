@@ -83,6 +83,8 @@ class LiftPlant:
         for name in ("body_foot_left", "body_foot_right"):
             m.geom(name).solref[:] = (scenario.body.floor_timeconst, 1.0)
         self.ideal = scenario.plant.kinematics == "ideal"
+        # how the points the contact law acts at move: the sites at l sin q, or the paper's l q (Result's *_tip)
+        self.tip_map = "linear" if self.ideal else "sine"
         # the motors' limit is the scenario's (the controller clips to it too): MuJoCo must not clip lower
         m.actuator_ctrlrange[:] = (-scenario.teleop.tau_max, scenario.teleop.tau_max)
 
