@@ -9,6 +9,10 @@
   MuJoCo (contype = conaffinity = 0): eqs. (2)-(3) act between them, computed by teleop_mj.plant from
   the geom distance/fromto sensors below. The only MuJoCo contact is the body's feet on the floor.
 
+  The contact geoms are deep (a grip block in the hand, a block under the body reaching up inside
+  the crate): the tip spheres may sink into them by their radius plus the block's half depth and
+  half width (teleop_mj/physics/geometry.py) before MuJoCo's nearest face, and so the normal, flips.
+
   Lever links are near massless and gravity-compensated; teleop_mj.plant sets each hinge's armature
   every step so the joint inertia is exactly the paper's a(t).
 -->
@@ -42,6 +46,7 @@
     <material name="sleeve" rgba="0.3 0.3 0.38 1"/>
     <material name="crate" rgba="0.55 0.36 0.2 1"/>
     <material name="plate" rgba="0.35 0.35 0.38 1"/>
+    <material name="grip" rgba="0.25 0.27 0.33 1"/>
   </asset>
 
   <worldbody>
@@ -65,11 +70,13 @@
       <body name="hand" pos="-0.7 0 0.46" gravcomp="1">
         <inertial pos="0 0 0" mass="0.2525" diaginertia="1e-4 1e-4 1e-4"/>
         <joint name="hand_slide" type="slide" axis="0 0 1"/>
-        <!-- pad top face at z = 0.47 touches the master tip (0.5 - 0.03) at s_h = 0 -->
-        <geom name="hand_pad" class="contact_geom" type="box" size="0.08 0.05 0.01" material="skin"/>
-        <geom name="hand_palm" class="visual" type="ellipsoid" size="0.07 0.055 0.03" pos="0 0 -0.035" material="skin"/>
-        <geom name="hand_thumb" class="visual" type="capsule" fromto="-0.02 0.05 -0.03 0.04 0.09 -0.01" size="0.015" material="skin"/>
-        <geom name="hand_forearm" class="visual" type="capsule" fromto="0 0 -0.07 0.05 0 -0.32" size="0.04" material="sleeve"/>
+        <!-- a 0.2 m grip block held from the left; its top face at z = 0.47 touches the master tip
+             (0.5 - 0.03) at s_h = 0. Deep and wide so the tip can sink 0.13 m into it (see above) -->
+        <geom name="hand_pad" class="contact_geom" type="box" size="0.13 0.1 0.1" pos="0 0 -0.09" material="grip"/>
+        <geom name="hand_palm" class="visual" type="ellipsoid" size="0.03 0.06 0.075" pos="-0.15 0 -0.09" material="skin"/>
+        <geom name="hand_fingers" class="visual" type="capsule" fromto="-0.14 -0.05 -0.02 -0.14 0.05 -0.02" size="0.022" material="skin"/>
+        <geom name="hand_thumb" class="visual" type="capsule" fromto="-0.15 -0.065 -0.12 -0.11 -0.105 -0.07" size="0.015" material="skin"/>
+        <geom name="hand_forearm" class="visual" type="capsule" fromto="-0.17 0 -0.15 -0.3 0 -0.36" size="0.04" material="sleeve"/>
         <site name="hand_site" pos="0 0 0.01"/>
       </body>
 
@@ -90,8 +97,9 @@
       <body name="body" pos="0.8 0 0">
         <inertial pos="0 0 0.48" mass="80" diaginertia="2.0 2.5 2.5"/>
         <joint name="body_slide" type="slide" axis="0 0 1"/>
-        <!-- underside plate at z = 0.33 = slave tip top (0.3 + 0.03) at s_e = 0 -->
-        <geom name="body_underside" class="contact_geom" type="box" size="0.3 0.14 0.005" pos="0 0 0.335" material="plate"/>
+        <!-- underside block: its bottom face at z = 0.33 = slave tip top (0.3 + 0.03) at s_e = 0; all
+             but its lowest 10 mm (the plate) inside the crate, so the tip can sink 0.17 m into it -->
+        <geom name="body_underside" class="contact_geom" type="box" size="0.295 0.14 0.15" pos="0 0 0.48" material="plate"/>
         <geom name="body_block" class="visual" type="box" size="0.3 0.22 0.15" pos="0 0 0.49" material="crate"/>
         <geom name="body_foot_left" class="foot" type="box" size="0.3 0.04 0.1675" pos="0 0.18 0.1675" material="crate"/>
         <geom name="body_foot_right" class="foot" type="box" size="0.3 0.04 0.1675" pos="0 -0.18 0.1675" material="crate"/>

@@ -49,6 +49,16 @@ class Scenario:
                     f"observer.{key} = {o:g} rad/s with a control period of {period:g} s (sim.dt x"
                     f" sim.control_every, or sim.control_dt): the Euler-discretised observer is unstable;"
                     f" need observer.{key} x control period < 2 (at most {2.0 / o:g} s)")
+        self._check_contact_depth()
+
+    def _check_contact_depth(self) -> None:
+        """The geometric plant's contact geoms must hold every penetration the motors can reach."""
+        if self.plant.kinematics == "geometric":
+            from teleop_mj.physics.geometry import contact_depth_problems
+
+            problems = contact_depth_problems(self.teleop.tau_max, self.contact.K_h, self.contact.K_e)
+            if problems:
+                raise ValueError("; ".join(problems))
 
     def to_dict(self) -> dict[str, Any]:
         """Fully resolved parameters, section by section (for summary.json)."""

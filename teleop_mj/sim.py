@@ -22,7 +22,7 @@ import numpy as np
 
 from teleop_mj.control.controller import LOGGED, Controller, Measurement, make_controller
 from teleop_mj.errors import Interrupted, check_stop
-from teleop_mj.physics.plant import RANGE, LiftPlant
+from teleop_mj.physics.plant import RANGE, ContactLost, LiftPlant
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS, Result
 
 NOISE_BLOCK = 4096  # control steps of sensor noise drawn at a time (memory stays flat on long runs)
@@ -47,11 +47,21 @@ def _check_state(st: Measurement, plant: LiftPlant, tau_m: float, tau_s: float) 
                          " stiffness (try a smaller --dt) or the gains are unstable")
             else:
                 cause = f"{unit} is outside the rig's range [{lo:g}, {hi:g}]: {cause}"
-            if not st.contact_h:
-                cause += ("; the operator's hand is off the master: nothing holds the levers, whose b = b_q q"
-                          " terms are a negative stiffness, so they drift away (give the operator more"
-                          " operator.cycles, or a shorter duration)")
-            raise Diverged(st.t, name, value, cause)
+            raise Diverged(st.t, name, value, cause + _operator_hint(plant.scenario.operator, st))
+
+
+def _operator_hint(op, st: Measurement) -> str:
+    """What the operator had to do with a runaway: its path had ended, or its hand is off the master.
+    A hand in contact during the path is not blamed (a lost body contact is ContactLost's message)."""
+    why = "nothing holds the levers, whose b = b_q q terms are a negative stiffness, so they drift away"
+    end = 2 * op.t_turn * op.cycles
+    if st.t >= end:
+        return (f"; the operator's path ended at t = {end:g} s: its hand no longer holds the master (it is"
+                f" {'pressed down by' if st.contact_h else 'off'} it), and {why} (give the operator more"
+                f" operator.cycles, or a shorter duration)")
+    if not st.contact_h:
+        return f"; the operator's hand is off the master while its path still runs: {why}"
+    return ""
 
 
 def simulate(scenario, controller: Controller | str, *, seed: int = 0,
@@ -125,7 +135,7 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
                                    "(MuJoCo reset or clamped its state: the simulation blew up; try a smaller --dt)")
                 if progress is not None and k % tick == 0:
                     progress(k / n_steps)
-    except Diverged as exc:
+    except (Diverged, ContactLost) as exc:
         status, message = "diverged", str(exc)
     except (KeyboardInterrupt, Interrupted) as exc:
         status, stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")

@@ -118,8 +118,8 @@ def test_the_levers_drift_once_the_operator_lets_go():
     """After the path ends (t = 10 s) the hand leaves the master: nothing holds the levers' negative
     stiffness, they drift away, and the run says so (all three methods behave alike)."""
     r = simulate(LIFT.replace({"sim.duration": 25.0, "sim.log_every": 100}), "baseline")
-    assert r.status == "diverged" and 12 < r.t[-1] < 20
-    assert "the operator's hand is off the master" in r.message
+    assert r.status == "diverged" and 12 < r.t[-1] < 30
+    assert "the operator's path ended at t = 10 s: its hand no longer holds the master" in r.message
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])

@@ -110,7 +110,7 @@ def test_geometric_contact_is_equal_and_opposite_at_the_contact_point(q, s):
     """The generalized forces of the contact law equal MuJoCo's own J^T F for the same force and point."""
     p = LiftPlant(STILL)
     m, d = p.model, p.data
-    d.qpos[:] = (q, s, q, -0.2 + p.s_e0)  # penetrate the hand into the master tip
+    d.qpos[:] = (q, s, q, 0.3 + p.s_e0)  # penetrate the hand into the master tip; the body lifted clear
     d.qvel[:] = (0.3, -0.1, 0.2, 0.05)
     mujoco.mj_forward(m, d)
     p.sense()
@@ -165,7 +165,7 @@ def test_gravity_compensation_holds_free_levers():
     assert np.abs(d.qpos[:3]).max() < 1e-12
 
 
-@pytest.mark.parametrize("tau_max", [200.0, 1000.0])
+@pytest.mark.parametrize("tau_max", [200.0, 850.0])  # the geometry holds up to 885 N m (geometry.py)
 def test_the_motor_limit_is_the_scenarios(tau_max):
     """MuJoCo applies exactly the torque the controller logged, up to teleop.tau_max (not the MJCF's 500)."""
     p = LiftPlant(STILL.replace({"teleop.tau_max": tau_max}))

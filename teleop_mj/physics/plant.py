@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
+from teleop_mj.physics import geometry
 from teleop_mj.physics.operator import desired_path
 
 SCENE = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
@@ -54,6 +55,30 @@ RANGE = {
 # both contact pairs face +z in the rest pose (pad top face, underside plate): the normal to use
 # while the signed distance is exactly 0 and the nearest points coincide
 _REST_NORMAL = (0.0, 0.0, 1.0)
+# a pair in contact whose normal is further than 60 deg from vertical has lost its face: the tip went
+# through the block (MuJoCo's nearest face flipped) or slid off its side
+LOST_NORMAL_Z = 0.5
+# pair -> (tip geom, block geom, name of the depth it holds in teleop_mj.physics.geometry)
+PAIRS = {"hand": ("master_tip", "hand_pad", "HAND_DEPTH"), "body": ("slave_tip", "body_underside", "BODY_DEPTH")}
+
+
+class ContactLost(Exception):
+    """A geometric contact pair left the geometry eqs. (2)-(3) are computed from (see geometry.py)."""
+
+    def __init__(self, t: float, pair: str, depth: float, normal_z: float, holds: float, lever_q: float):
+        tip, block, _ = PAIRS[pair]
+        angle = math.degrees(math.acos(max(-1.0, min(1.0, normal_z))))
+        if depth >= holds:
+            why = (f"{tip} went through {block} (it holds {holds:.3g} m): the force was too large for the"
+                   f" contact stiffness (lower teleop.tau_max or the load, stiffen the contact, or use"
+                   f" plant.kinematics = ideal)")
+        else:
+            why = (f"{tip} slid off the side of {block} at {'q_m' if pair == 'hand' else 'q_s'} = {lever_q:.3g} rad: the lever swung"
+                   f" too far (unstable control or gains, or dt too coarse)")
+        super().__init__(
+            f"diverged at t = {t:.4f} s: the {pair} contact was lost ({tip} {depth:.4g} m into {block}, the"
+            f" contact normal {angle:.0f} deg from vertical): {why}")
+        self.t, self.pair, self.depth, self.normal_z = t, pair, depth, normal_z
 
 
 def scene_path() -> Path:
@@ -109,6 +134,7 @@ class LiftPlant:
         self.pivot_s = (*js.xanchor, *js.xaxis)
         self.l_m = float(np.linalg.norm(d.site("master_tip_site").xpos - jm.xanchor))
         self.l_s = float(np.linalg.norm(d.site("slave_tip_site").xpos - js.xanchor))
+        self.depth_holds = self._check_contact_geometry(path)
 
         # the hot path's views and constants
         self._sensordata, self._ctrl, self._qfrc = d.sensordata, d.ctrl, d.qfrc_applied
@@ -124,6 +150,21 @@ class LiftPlant:
         self.reset()
 
     # ------------------------------------------------------------------ set-up
+    def _check_contact_geometry(self, path) -> dict[str, float]:
+        """The depths the model's contact geoms hold, as teleop_mj.physics.geometry (which the scenario
+        checks up front) says: {pair: metres}."""
+        m, out = self.model, {}
+        for pair, (tip, block, name) in PAIRS.items():
+            holds = geometry.depth_holds(tuple(m.geom(block).size), float(m.geom(tip).size[0]))
+            if abs(holds - getattr(geometry, name)) > 1e-9:
+                raise ValueError(f"{path}: {block} and {tip} hold a penetration of {holds:g} m, but"
+                                 f" teleop_mj.physics.geometry.{name} says {getattr(geometry, name):g} m")
+            out[pair] = holds
+        if max(abs(self.l_m - geometry.L_M), abs(self.l_s - geometry.L_S)) > 1e-9:
+            raise ValueError(f"{path}: lever lengths {self.l_m:g}, {self.l_s:g} m; teleop_mj.physics.geometry"
+                             f" says {geometry.L_M:g}, {geometry.L_S:g} m")
+        return out
+
     def reset(self) -> None:
         """Rest state of Sect. 4.1: all at 0, body settled on the floor, both contacts just touching."""
         m, d = self.model, self.data
@@ -181,6 +222,8 @@ class LiftPlant:
             # hand pad (geom1) pushes the master tip (geom2); slave tip (geom1) pushes the body (geom2)
             self.normal_h = n_h = _normal(gap_h, h2x - h1x, h2y - h1y, h2z - h1z, self.normal_h)
             self.normal_e = n_e = _normal(gap_e, e2x - e1x, e2y - e1y, e2z - e1z, self.normal_e)
+            if (n_h[2] < LOST_NORMAL_Z and gap_h < self.gap0_h) or (n_e[2] < LOST_NORMAL_Z and gap_e < self.gap0_e):
+                self._lost(n_h, gap_h, q_m, s_h, n_e, q_s, s_e)
             P_h, gen_m, gen_h, st.contact_h = _geometric_pair(
                 self.gap0_h - gap_h, n_h, 0.5 * (h1x + h2x), 0.5 * (h1y + h2y), 0.5 * (h1z + h2z),
                 self.pivot_m, dq_m, ds_h, K_h, D_h, 1.0)
@@ -203,6 +246,12 @@ class LiftPlant:
         self.qfrc = (gen_m - b_m - g_m - tau_ext, gen_h + muscle, gen_s - b_s - g_s - tau_ext, gen_e)
         st.t, st.q_m, st.dq_m, st.q_s, st.dq_s, st.f_h, st.f_e = t, q_m, dq_m, q_s, dq_s, f_h, f_e
         self.s_h, self.ds_h, self.s_e, self.ds_e, self.s_h_ref = s_h, ds_h, s_e, ds_e, s_r
+
+    def _lost(self, n_h, gap_h, q_m, s_h, n_e, q_s, s_e) -> None:
+        """Raise ContactLost for the pair whose normal left the vertical, with its true penetration."""
+        if n_h[2] < LOST_NORMAL_Z and gap_h < self.gap0_h:
+            raise ContactLost(self.t, "hand", s_h - self.l_m * math.sin(q_m), n_h[2], self.depth_holds["hand"], q_m)
+        raise ContactLost(self.t, "body", self.l_s * math.sin(q_s) - s_e, n_e[2], self.depth_holds["body"], q_s)
 
     def advance(self, tau_m: float, tau_s: float) -> None:
         """Apply the motor torques and the forces of ``sense``; integrate to the next state; sense it."""
