@@ -68,7 +68,7 @@ class ContactLost(Exception):
     def __init__(self, t: float, pair: str, depth: float, normal_z: float, holds: float, lever_q: float):
         tip, block, _ = PAIRS[pair]
         angle = math.degrees(math.acos(max(-1.0, min(1.0, normal_z))))
-        if depth >= holds:
+        if normal_z < -LOST_NORMAL_Z or depth >= holds - 1e-3:  # flipped, or deep: not a slide off the side
             why = (f"{tip} went through {block} (it holds {holds:.3g} m): the force was too large for the"
                    f" contact stiffness (lower teleop.tau_max or the load, stiffen the contact, or use"
                    f" plant.kinematics = ideal)")
