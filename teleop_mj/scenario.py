@@ -52,6 +52,7 @@ class Scenario:
                     f" sim.control_every, or sim.control_dt): the Euler-discretised observer is unstable;"
                     f" need observer.{key} x control period < 2 (at most {2.0 / o:g} s)")
         self._check_channel()
+        self._check_contact_depth()
 
     def _check_channel(self) -> None:
         """channel.rate_hz must divide the control rate: a packet every whole number of control steps."""
@@ -63,6 +64,15 @@ class Scenario:
         if rate > control_hz * (1 + 1e-9) or abs(every - round(every)) > 1e-6 * every:
             raise ValueError(f"channel.rate_hz = {rate:g} Hz does not divide the control rate {control_hz:g} Hz:"
                              f" choose {control_hz:g} / N Hz for a whole N >= 1 (e.g. {control_hz / 10:g})")
+
+    def _check_contact_depth(self) -> None:
+        """The geometric plant's contact geoms must hold every penetration the motors can reach."""
+        if self.plant.kinematics == "geometric":
+            from teleop_mj.physics.geometry import contact_depth_problems
+
+            problems = contact_depth_problems(self.teleop.tau_max, self.contact.K_h, self.contact.K_e)
+            if problems:
+                raise ValueError("; ".join(problems))
 
     def to_dict(self) -> dict[str, Any]:
         """Fully resolved parameters, section by section (for summary.json)."""
