@@ -217,3 +217,53 @@ def test_lift_off_and_touch_down_agree(pair, event):
 def test_reference_meets_the_papers_bounds_too(pair):
     m_ref = pair[3]
     assert m_ref["e_P_max_lifted"] <= 5e-8 and m_ref["e_F_max_lifted"] <= 1e-4
+
+
+# ---------------------------------------------------------------- torques and lumped disturbances, not only states
+# The observers keep the closed-loop states right even on a wrong plant: a wrong b, g or tau_ext shows in the
+# torques the controller needs and in the true lumped disturbances d_P, d_F (computed from the motion). Measured
+# on the lifted window (lift, endob, dt = 1e-4): max |MuJoCo ideal - reference| is 3.5e-3 N m (tau_m),
+# 0.079 N m (tau_s), 6.5e-5 m/s^2 (d_P), 0.013 N/s (d_F). A sign or frequency error in b_m, b_s, g_m, g_s
+# or tau_ext, a wrong contact damping or swapped plant rows moves at least one of them by 0.1-10 (see the
+# README table of planted bugs); the limits sit ~5x above the measured agreement.
+AGREE_LIFTED = {"tau_m": 0.02, "tau_s": 0.4, "d_P": 3e-4, "d_F": 0.05}
+
+
+@pytest.mark.parametrize("signal", sorted(AGREE_LIFTED))
+def test_torques_and_lumped_disturbances_agree_while_lifted(pair, signal):
+    mj, ref, m_mj, m_ref = pair
+    lifted = metrics.windows(mj)["lifted"] & metrics.windows(ref)["lifted"]
+    assert lifted.sum() > 40_000
+    scale = np.sqrt(np.mean(ref[signal][lifted] ** 2))
+    diff = np.abs(mj[signal] - ref[signal])[lifted].max()
+    assert diff < AGREE_LIFTED[signal], f"{signal}: max |MuJoCo - reference| = {diff:.3g} (RMS of the signal {scale:.3g})"
+
+
+# ---------------------------------------------------------------- open loop: constant torques, no controller
+def _open_loop(sc, tau_m, tau_s):
+    return simulate(sc, Constant(tau_m, tau_s)), simulate_reference(sc, Constant(tau_m, tau_s))
+
+
+def test_open_loop_free_levers_agree():
+    """tau_m = -3, tau_s = -5 N m for 1.5 s: the hand throws the master up to ~1 rad and loses it, the slave falls
+    to ~-1 rad away from the body. Nothing but eq. (1) with Sect. 4.1's true a, b, g, tau_ext acts on the levers,
+    at large angles (where g's sin q matters): MuJoCo (semi-implicit Euler) and RK4 agree to 8e-5 rad (measured);
+    a wrong g_m or g_s frequency moves q by ~1e-3 rad, a wrong tau_ext frequency by ~2e-2 rad."""
+    mj, ref = _open_loop(IDEAL.replace({"sim.duration": 1.5}), -3.0, -5.0)
+    assert mj.status == ref.status == "ok"
+    assert np.abs(ref["q_m"]).max() > 0.9 and np.abs(ref["q_s"]).max() > 0.9 and not ref["contact_e"].any()
+    for signal, tol in (("q_m", 2e-4), ("q_s", 2e-4), ("s_h", 5e-5), ("f_h", 0.2)):
+        diff = np.abs(mj[signal] - ref[signal]).max()
+        assert diff < tol, f"{signal}: max |MuJoCo - reference| = {diff:.3g}"
+
+
+def test_open_loop_with_both_contacts_agrees():
+    """tau_m = 0, tau_s = 20 N m for 1 s without gravity (no floor force): the operator's path pushes the master,
+    the slave pushes the free body up 0.17 m on the contact spring. Measured agreement: 3.2e-5 rad, 1.6e-5 m,
+    0.044 N; a doubled D_e moves f_e by 5 N."""
+    mj, ref = _open_loop(IDEAL.replace({"sim.duration": 1.0, "body.g": 0.0}), 0.0, 20.0)
+    assert mj.status == ref.status == "ok"
+    assert ref["contact_e"].mean() > 0.99 and ref["contact_h"].mean() > 0.5 and ref["s_e"].max() > 0.1
+    for signal, tol in (("q_m", 1e-4), ("q_s", 1e-4), ("s_h", 5e-5), ("s_e", 1e-4), ("f_h", 0.2), ("f_e", 0.2)):
+        diff = np.abs(mj[signal] - ref[signal]).max()
+        assert diff < tol, f"{signal}: max |MuJoCo - reference| = {diff:.3g}"
