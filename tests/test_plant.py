@@ -172,3 +172,37 @@ def test_the_motor_limit_is_the_scenarios(tau_max):
     assert p.model.actuator_ctrlrange.tolist() == [[-tau_max, tau_max]] * 2
     p.advance(0.0, 0.9 * tau_max)
     assert p.data.actuator_force[1] == pytest.approx(0.9 * tau_max)
+
+
+@pytest.mark.parametrize("kinematics", ["geometric", "ideal"])
+def test_contact_force_under_motion_is_eqs_2_3_by_hand(kinematics):
+    """Both pairs penetrated and moving: f = K x penetration + D x penetration rate, from the lever geometry by hand.
+
+    Geometric: the master tip's lowest point rises l_m sin q_m, the pad's top face s_h, so the penetration is
+    s_h - l_m sin q_m and its rate ds_h - l_m cos q_m dq_m (the slave: l_s sin q_s - s_e, l_s cos q_s dq_s - ds_e);
+    the push acts vertically at lever arm l cos q. Ideal: sin q -> q, cos q -> 1. The damping terms are 15% and
+    8% of the forces here, so a wrong D_h or D_e fails by far more than the 1e-9 tolerance."""
+    p = LiftPlant(STILL.replace({"plant.kinematics": kinematics}))
+    c, n = p.scenario.contact, p.scenario.nominal
+    l = 0.5
+    geo = kinematics == "geometric"
+    rise, arm = (math.sin, math.cos) if geo else ((lambda q: q), (lambda q: 1.0))
+    q_m, dq_m, ds_h = 0.3, 0.4, -0.1
+    q_s, dq_s, ds_e = 0.4, 0.5, -0.2
+    s_h = l * rise(q_m) + 2e-3
+    s_e = l * rise(q_s) - 3e-3
+    p.data.qpos[:] = (q_m, s_h, q_s, s_e + p.s_e0)
+    p.data.qvel[:] = (dq_m, ds_h, dq_s, ds_e)
+    mujoco.mj_forward(p.model, p.data)
+    p.sense()
+    push_h = c.K_h * 2e-3 + c.D_h * (ds_h - l * arm(q_m) * dq_m)
+    push_e = c.K_e * 3e-3 + c.D_e * (l * arm(q_s) * dq_s - ds_e)
+    assert 0.1 < -c.D_h * (ds_h - l * arm(q_m) * dq_m) / push_h < 0.2  # damping really matters here
+    assert p.state.contact_h and p.state.contact_e
+    assert p.state.f_h == pytest.approx(-push_h, rel=1e-9)
+    assert p.state.f_e == pytest.approx(push_e, rel=1e-9)
+    # equal and opposite: the body feels +push_e, the slave -push_e at lever arm l cos q_s
+    assert p.qfrc[3] == pytest.approx(push_e, rel=1e-9)
+    b_s = (n.b_sn_q * q_s + n.b_sn_dq * dq_s) * (1 + p.scenario.plant.db_s)  # t = 0: cos(2 pi t) = 1
+    g_s = n.g_sn * (1 + p.scenario.plant.dg_s * math.sin(q_s))
+    assert p.qfrc[2] == pytest.approx(-push_e * l * arm(q_s) - b_s - g_s, rel=1e-9)
