@@ -60,9 +60,21 @@ def test_baseline_is_orders_worse(lift_metrics):
     assert base["e_F_rms_lifted"] >= 10 * endob["e_F_rms_lifted"]
 
 
-def test_torques_of_similar_size_across_methods(lift_metrics):
-    peaks = [m["tau_s_absmax"] for m in lift_metrics.values()]
-    assert max(peaks) <= 500.0 and min(peaks) > 0.5 * max(peaks)
+def test_torques_of_similar_size_across_methods(lift):
+    """Fig. 8's claim on torques that are not clipped: over the lifted window, without saturated samples, the RMS
+    and the peak of tau_m and tau_s of every method are within 5% of ENDOB's (measured: 0.3%), and well under
+    the limit. (The runs' overall peaks are all exactly tau_max, at the contact onset: no test of anything.)"""
+    size = {}
+    for c, r in lift.items():
+        keep = metrics.windows(r)["lifted"] & (r["saturated"] == 0)
+        assert keep.sum() > 40_000, c
+        for s in ("tau_m", "tau_s"):
+            tau = np.abs(r[s][keep])
+            assert tau.max() < 0.9 * LIFT.teleop.tau_max, (c, s)  # not clipped
+            size[c, s] = (np.sqrt(np.mean(tau**2)), tau.max())
+    for c in ("ndob", "baseline"):
+        for s in ("tau_m", "tau_s"):
+            assert size[c, s] == pytest.approx(size["endob", s], rel=0.05), (c, s)
 
 
 def test_paper_scenario_body_stays_and_force_peaks_near_394(paper):
