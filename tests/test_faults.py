@@ -23,13 +23,23 @@ LIFT = preset("lift")
 NO_ARTIFACTS = ["--no-video", "--no-rerun", "--no-figures", "--quiet"]
 
 
-def test_an_unstable_step_diverges_with_time_signal_and_cause():
-    # K_h = 1e8 on the 0.2525 kg hand: w dt = 2 at dt = 1e-4, beyond explicit integration's reach
-    r = simulate(LIFT.replace({"contact.K_h": 1e8, "sim.duration": 2.0}), "endob")
+@pytest.mark.parametrize("key, value, signal, cause", [
+    # K_e = 1e11 on the 80 kg body: w dt = 3.5 at dt = 1e-4, beyond explicit integration's reach
+    ("contact.K_e", 1e11, "f_e", "N is outside the rig's range [0, 1e+06]: the body contact force blew up"
+                                 " (dt too coarse for K_e?)"),
+    # K_h = 1e14 on the 0.2525 kg hand: the first step's force is already millions of newtons
+    ("contact.K_h", 1e14, "f_h", "N is outside the rig's range [-1e+06, 0]: the hand contact force blew up"
+                                 " (dt too coarse for K_h?)"),
+])
+def test_an_unstable_step_diverges_with_time_signal_and_cause(key, value, signal, cause):
+    """A contact too stiff for the step: the run stops at the force that blew up and names the step as the cause
+    (not the operator, who still holds the master)."""
+    r = simulate(LIFT.replace({key: value, "sim.duration": 2.0}), "endob")
     assert r.status == "diverged"
-    assert r.message.startswith("diverged at t = ")
-    assert any(name in r.message for name in ("s_h", "q_m", "f_h", "dq_m", "tau_m", "q_s", "dq_s", "f_e", "tau_s"))
-    assert "dt" in r.message or "gains" in r.message or "range" in r.message
+    head = f"diverged at t = {r.t[-1] + r.control_dt:.4f} s: {signal} = "
+    assert r.message.startswith(head), r.message
+    assert r.message.endswith(cause), r.message
+    assert "operator" not in r.message
     assert 0 < len(r.t) < 20000 and r.steps == len(r.t)
     assert all(np.isfinite(r[k][:-1]).all() for k in ("s_h", "s_m", "s_s", "s_e"))
 
