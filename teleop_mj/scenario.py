@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_mj import params as P
+from teleop_mj.control.observer import euler_problem, max_pole_step, pole_fits
 
 
 @dataclass(frozen=True)
@@ -40,15 +41,23 @@ class Scenario:
     sensors: P.Sensors = P.Sensors()
 
     def __post_init__(self) -> None:
-        """Rules across sections: the Euler-discretised observers must be stable at the control period."""
+        """Rules across sections: observers that fit the control period, a floor MuJoCo does not clamp."""
         period = self.sim.dt * self.sim.steps_per_control
+        r = self.observer.r
         for key in ("o_P", "o_F"):
             o = getattr(self.observer, key)
-            if not o * period < 2.0:
+            if not pole_fits(o, period, r):
                 raise ValueError(
                     f"observer.{key} = {o:g} rad/s with a control period of {period:g} s (sim.dt x"
-                    f" sim.control_every, or sim.control_dt): the Euler-discretised observer is unstable;"
-                    f" need observer.{key} x control period < 2 (at most {2.0 / o:g} s)")
+                    f" sim.control_every, or sim.control_dt): in the Euler-discretised observer of order observer.r ="
+                    f" {r} {euler_problem(o * period, r)}; need"
+                    f" observer.{key} <= {max_pole_step(r) / period:g} rad/s at this period (o T <= min(1, 2/r)"
+                    f" = {max_pole_step(r):.4g}), or a shorter control period")
+        if self.body.floor_timeconst < 2.0 * self.sim.dt:
+            raise ValueError(
+                f"body.floor_timeconst = {self.body.floor_timeconst:g} s with sim.dt = {self.sim.dt:g} s: must be >="
+                f" 2 sim.dt = {2.0 * self.sim.dt:g} s (MuJoCo would silently stiffen the floor to 2 dt); raise"
+                " body.floor_timeconst or lower sim.dt")
 
     def to_dict(self) -> dict[str, Any]:
         """Fully resolved parameters, section by section (for summary.json)."""

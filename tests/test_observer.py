@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from teleop_mj.control.observer import ENDOB, binomial_gains, error_matrix
+from teleop_mj.control.observer import ENDOB, binomial_gains, error_matrix, euler_transient, max_pole_step
 
 DT = 1e-4
 
@@ -94,8 +94,53 @@ def test_update_is_euler_step_of_eq_19():
     np.testing.assert_allclose(obs.z, want, rtol=1e-14)
 
 
-def test_largest_stable_pole_is_accepted():
-    ENDOB(binomial_gains(1, 1.9 / DT), DT)           # o dt = 1.9 < 2: Euler still stable
+def _transient_by_iteration(oT, r, steps=3000):
+    """Peak |d_hat error| of e_{k+1} = (I + T A_e) e_k from e_0 = (1, 0, ...), iterated in the scaled coordinates
+    e_i / o^i (where I + T A_e depends on oT only): an independent check of the closed form."""
+    m = np.eye(r) + oT * error_matrix(binomial_gains(r, 1.0))
+    e, peak = np.eye(r)[:, 0], 1.0
+    for _ in range(steps):
+        e = m @ e
+        peak = max(peak, abs(e[0]))
+    return peak
+
+
+@pytest.mark.parametrize("r", range(1, 9))
+def test_euler_transient_closed_form_matches_the_recursion(r):
+    for oT in (0.02, 0.1, 0.3, min(2.0 / r, 1.0), 0.5, 0.8, 1.0, 1.5, 1.9):
+        # beyond o T = 1 the terms alternate and cancel: both sums lose digits (only error messages use them)
+        rel = 1e-9 if oT <= 1.0 else 1e-4
+        assert euler_transient(oT, r) == pytest.approx(_transient_by_iteration(oT, r), rel=rel), oT
+
+
+def test_euler_transient_at_the_old_limit_is_large():
+    """The issue's numbers: at o T = 1.9 (accepted by the old o T < 2) an initial error grows 114x (r = 3),
+    3.3e4x (r = 5); even at o T = 1 (deadbeat) it is 2x (r = 3) and 35x (r = 8)."""
+    assert euler_transient(1.9, 3) == pytest.approx(113.92, rel=1e-4)
+    assert euler_transient(1.9, 5) == pytest.approx(3.29e4, rel=1e-3)
+    assert euler_transient(1.0, 3) == pytest.approx(2.0) and euler_transient(1.0, 8) == pytest.approx(35.0)
+
+
+@pytest.mark.parametrize("r", range(1, 9))
+def test_the_allowed_margin_has_no_overshoot_and_no_oscillation(r):
+    """Every o T up to max_pole_step(r) = min(1, 2/r): pole 1 - o T >= 0, peak error exactly the initial one
+    (the continuous observer's); 5% beyond it (r >= 3) the error overshoots, as at the first step 1 - r o T."""
+    x_max = max_pole_step(r)
+    assert x_max == min(1.0, 2.0 / r) and 1.0 - x_max >= 0.0
+    for f in np.linspace(0.01, 1.0, 40):
+        assert _transient_by_iteration(f * x_max, r) <= 1.0 + 1e-12, f
+    if r >= 3:
+        assert _transient_by_iteration(1.05 * x_max, r) > 1.04
+
+
+def test_largest_allowed_pole_is_accepted_and_just_above_is_refused():
+    for r in (1, 3, 8):
+        o = max_pole_step(r) / DT
+        ENDOB(binomial_gains(r, o), DT)
+        with pytest.raises(ValueError, match=f"r = {r}, all poles at"):
+            ENDOB(binomial_gains(r, 1.001 * o), DT)
+    with pytest.raises(ValueError, match=r"o dt = 1.9 > 1 = min\(1, 2/r\).*pole 1 - oT = -0.9 is negative"):
+        ENDOB(binomial_gains(1, 1.9 / DT), DT)  # the old o dt < 2 took it: the error alternates in sign
 
 
 @pytest.mark.parametrize("gains, dt, match", [
@@ -106,8 +151,9 @@ def test_largest_stable_pole_is_accepted():
     ([1.0], 0.0, "dt = 0"),
     ([1.0], -1e-4, "dt = -0.0001"),
     ([1.0], math.nan, "dt = nan"),
-    (binomial_gains(1, 3e4), DT, "unstable"),         # o dt = 3 >= 2
-    (binomial_gains(3, 2.5e4), DT, "unstable"),
+    (binomial_gains(1, 3e4), DT, "o dt = 3 > 1"),      # o dt = 3: Euler unstable
+    (binomial_gains(3, 2.5e4), DT, "o dt = 2.5 > 0.6667"),
+    ([1.0, 1e9], DT, "unstable"),                      # not binomial: poles -0.5 +- 3.2e4 i, |1 + dt p| > 1
 ])
 def test_bad_observer_raises(gains, dt, match):
     with pytest.raises(ValueError, match=match):

@@ -202,3 +202,56 @@ def test_unreadable_scenario_file(tmp_path, monkeypatch):
     monkeypatch.setattr(type(tmp_path), "read_text", denied)
     with pytest.raises(ValueError, match=r"cannot read scenario file .*locked.toml.*: Permission denied"):
         load(spec)
+
+
+# ---------------------------------------------------------------- observer poles against the control period
+def test_observer_too_fast_for_the_control_period_is_refused():
+    """The issue's repro: o_F T = 1.9 passed the old o T < 2, saturated 65% of the time and diverged at 1.06 s.
+    The limit is o T <= min(1, 2/r) (teleop_mj.control.observer): 666.667 rad/s for r = 3 at T = 1 ms."""
+    with pytest.raises(ValueError) as exc:
+        LIFT.replace({"observer.o_F": 1900, "sim.control_dt": 1e-3})
+    msg = str(exc.value)
+    assert msg.startswith("observer.o_F = 1900 rad/s with a control period of 0.001 s")
+    assert "observer.r = 3" in msg and "114x" in msg and "need observer.o_F <= 666.667 rad/s" in msg
+
+
+@pytest.mark.parametrize("r", range(1, 9))
+def test_scenario_and_observer_agree_on_the_pole_limit(r):
+    """Every order up to 8, around the limit: the scenario refuses exactly what ENDOB refuses (both use the
+    closed form in o T and r; eigenvalues of the r = 8 companion matrix are off by ~1% in round-off)."""
+    from teleop_mj.control.observer import ENDOB, binomial_gains
+
+    T = 1e-3
+    o_max = min(1.0, 2.0 / r) / T  # the documented limit, restated
+    for f in (0.3, 0.999, 1.0, 1.001, 1.2, 1.9 / min(1.0, 2.0 / r)):
+        o = f * o_max
+        try:
+            LIFT.replace({"observer.r": r, "observer.o_F": o, "sim.control_dt": T})
+            scenario_ok = True
+        except ValueError as exc:
+            assert "observer.o_F" in str(exc)
+            scenario_ok = False
+        try:
+            ENDOB(binomial_gains(r, o), T)
+            observer_ok = True
+        except ValueError:
+            observer_ok = False
+        assert scenario_ok == observer_ok == (f <= 1.0), (r, f)
+
+
+def test_default_scenarios_fit_the_pole_limit():
+    for name in PRESETS:
+        sc = preset(name)
+        assert sc.observer.o_F * sc.sim.dt * sc.sim.steps_per_control <= 2.0 / sc.observer.r
+    LIFT.replace({"sim.control_dt": 5e-4})  # the README's coarser period
+
+
+# ---------------------------------------------------------------- the floor's time constant against the step
+def test_floor_timeconst_below_two_steps_is_refused():
+    """MuJoCo silently clamps a solref time constant to 2 dt: the documented rule is enforced instead."""
+    with pytest.raises(ValueError, match=re.escape("body.floor_timeconst = 0.0005 s with sim.dt = 0.0004 s: must be"
+                                                   " >= 2 sim.dt = 0.0008 s")):
+        LIFT.replace({"body.floor_timeconst": 5e-4, "sim.dt": 4e-4})
+    with pytest.raises(ValueError, match=r"^body\.floor_timeconst = 0\.001 s with sim\.dt = 0\.001 s"):
+        LIFT.replace({"sim.dt": 1e-3})
+    assert LIFT.replace({"body.floor_timeconst": 2e-4}).body.floor_timeconst == 2e-4  # exactly 2 dt

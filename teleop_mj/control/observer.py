@@ -8,6 +8,14 @@ the observer models d as a Taylor polynomial of order r (eq. 16) and estimates i
 with A the r x r shift matrix, C = [1 0 ... 0]. Its error obeys de/dt = (A - L C) e - B d^(r),
 whose characteristic polynomial is s^r + l^1 s^(r-1) + ... + l^r (eq. 23, Theorem 1). r = 1 is the
 traditional NDOB.
+
+Discretisation margin. With binomial gains (all r poles at -o) and control period T the Euler error
+recursion is e_{k+1} = (I + T A_e) e_k, whose only eigenvalue is 1 - oT (r-fold). An initial estimate
+error e_0 = (1, 0, ..., 0) gives the d_hat error sum_j C(k, j) C(r-1, j) (1 - oT)^(k-j) (-oT)^j at step k
+(``euler_transient``); the continuous observer's never exceeds 1. ``max_pole_step`` allows
+oT <= min(1, 2/r): no oscillating pole (1 - oT >= 0) and no overshoot (the peak is |1 - r oT| at the
+first step, <= 1). Beyond it the transient grows fast: at oT = 1 it is 2x (r = 3) and 35x (r = 8),
+at oT = 1.9 (the old limit oT < 2 allowed it) 114x (r = 3) and 3.3e4x (r = 5).
 """
 
 from __future__ import annotations
@@ -24,6 +32,54 @@ def binomial_gains(r: int, o: float) -> list[float]:
     if not o > 0:
         raise ValueError(f"observer pole o = {o}: must be > 0")
     return [math.comb(r, i) * o**i for i in range(1, r + 1)]
+
+
+def euler_transient(oT: float, r: int) -> float:
+    """Peak |d_hat error| / |initial error| of the Euler-discretised order-r observer with all poles at -o.
+
+    Closed form in oT and r (no eigenvalues: a repeated pole is ill-conditioned): I + T A_e = (1 - oT) I
+    + oT N with N nilpotent and (N^j)[0, 0] = (-1)^j C(r-1, j); summed until every term has decayed.
+    """
+    c = [(-1) ** j * math.comb(r - 1, j) for j in range(r)]
+    a = abs(1.0 - oT)
+    if a >= 1.0:
+        return math.inf  # the error does not decay
+    peak, k = 1.0, 1
+    while True:
+        terms = [math.comb(k, j) * (1.0 - oT) ** (k - j) * oT**j * c[j] for j in range(min(k, r - 1) + 1)]
+        peak = max(peak, abs(sum(terms)))
+        # past k >= (r - 1) / (1 - a) every term shrinks with k: stop once their bound cannot reach the peak
+        if k * (1.0 - a) >= r and sum(abs(t) for t in terms) < 1e-3 * peak:
+            return peak
+        k += 1
+
+
+def max_pole_step(r: int) -> float:
+    """The largest o T allowed for an order-r observer: min(1, 2 / r) (see the module's docstring)."""
+    return min(1.0, 2.0 / r)
+
+
+def pole_fits(o: float, period: float, r: int) -> bool:
+    """o T within ``max_pole_step(r)`` (1e-12 relative slack, so a pole printed as the limit is accepted)."""
+    return o * period <= max_pole_step(r) * (1.0 + 1e-12)
+
+
+def euler_problem(oT: float, r: int) -> str:
+    """Why o T beyond ``max_pole_step(r)`` is refused, for the error messages."""
+    if oT > 1.0:
+        why = f"its pole 1 - oT = {1.0 - oT:.3g} is negative (the error alternates in sign every step)"
+        amp = euler_transient(oT, r)
+        return why + (f" and it amplifies an initial estimate error {amp:.3g}x" if amp > 1.0 else "")
+    return f"it amplifies an initial estimate error {euler_transient(oT, r):.3g}x (the continuous observer: 1x)"
+
+
+def binomial_pole(gains: list[float]) -> float | None:
+    """o when ``gains`` are binomial_gains(r, o) (to 1e-9 relative), else None."""
+    r, o = len(gains), gains[0] / len(gains)
+    if not o > 0:
+        return None
+    want = binomial_gains(r, o)
+    return o if all(abs(g - w) <= 1e-9 * abs(w) for g, w in zip(gains, want)) else None
 
 
 def error_matrix(gains: list[float]) -> np.ndarray:
@@ -46,10 +102,20 @@ class ENDOB:
         poles = np.linalg.eigvals(error_matrix(gains))
         if not np.all(poles.real < 0):
             raise ValueError(f"ENDOB gains {gains}: s^r + l^1 s^(r-1) + ... + l^r is not Hurwitz (poles {poles})")
-        # Euler on dz = A_e z + ...: stable only while every discrete pole 1 + dt*p is inside the unit circle
-        if not np.all(np.abs(1 + dt * poles) < 1):
+        o = binomial_pole(gains)
+        if o is not None:  # all poles at -o: the closed-form margin (the eigenvalues are ill-conditioned)
+            r = len(gains)
+            if not pole_fits(o, dt, r):
+                raise ValueError(
+                    f"ENDOB gains {gains} (r = {r}, all poles at -{o:g}) with dt = {dt:g}: o dt = {o * dt:.4g}"
+                    f" > {max_pole_step(r):.4g} = min(1, 2/r): in the Euler-discretised observer"
+                    f" {euler_problem(o * dt, r)}; lower the pole to at most"
+                    f" {max_pole_step(r) / dt:g} or the step dt")
+        # other gains: Euler on dz = A_e z + ... is stable only while every discrete pole 1 + dt*p is inside
+        # the unit circle (no transient bound)
+        elif not np.all(np.abs(1 + dt * poles) < 1):
             raise ValueError(f"ENDOB gains {gains} with dt = {dt}: the Euler-discretised observer is unstable;"
-                             " lower the pole o or the step dt (need dt * o < 2 for all poles)")
+                             " lower the gains or the step dt (need |1 + dt p| < 1 for every pole p)")
         self.L = gains
         self.r = len(gains)
         self.dt = dt
