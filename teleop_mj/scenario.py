@@ -188,6 +188,12 @@ def load(spec: str) -> Scenario:
     return dataclasses.replace(scenario, name=path.stem)
 
 
+NOMINAL_NOTE = ("Note: the true lever terms of Sect. 4.1 are nominal.a_*, b_*, g_* times (1 + plant.delta), so"
+                " changing those nominal.* keys changes plant and controller together and creates no model mismatch;"
+                " use the plant.* multiples (plant.da_m, plant.db_s, plant.tau_ext, ...) for one. The contact's"
+                " nominal.D_hn, K_hn, D_en, K_en are the controller's alone (the true ones are contact.*).")
+
+
 def describe() -> str:
     """The presets and every settable key with its unit and default (`teleop-mj scenarios`)."""
     lines = ["Presets:"]
@@ -195,6 +201,7 @@ def describe() -> str:
         sets = ", ".join(f"{k} = {v}" for k, v in over.items())
         lines.append(f"  {name:<12} {doc}  [{sets}]")
     lines += ["", "Keys (--set SECTION.KEY=VALUE, or [SECTION] KEY = VALUE in a .toml file):"]
+    lines += ["  " + NOMINAL_NOTE, ""]
     base = Scenario()
     for section, cls in P.SECTIONS.items():
         for f in dataclasses.fields(cls):

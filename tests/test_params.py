@@ -255,3 +255,18 @@ def test_floor_timeconst_below_two_steps_is_refused():
     with pytest.raises(ValueError, match=r"^body\.floor_timeconst = 0\.001 s with sim\.dt = 0\.001 s"):
         LIFT.replace({"sim.dt": 1e-3})
     assert LIFT.replace({"body.floor_timeconst": 2e-4}).body.floor_timeconst == 2e-4  # exactly 2 dt
+
+
+def test_describe_says_nominal_keys_create_no_mismatch():
+    """nominal.a_mn = 6 scales the true a_m too (a_m = a_mn (1 + da_m cos pi t)): say so, point to plant.*."""
+    text = " ".join(describe().split())
+    assert "changing those nominal.* keys changes plant and controller together and creates no model mismatch" in text
+    assert "use the plant.* multiples" in text
+
+
+def test_nominal_lever_keys_move_the_true_plant_with_the_controller():
+    """What the note says, checked on the plant: the true inertia follows nominal.a_mn."""
+    from teleop_mj.physics.plant import LiftPlant
+
+    a6 = LiftPlant(LIFT.replace({"nominal.a_mn": 6.0, "sim.duration": 0.01})).true_inertia(0.0)[0]
+    assert a6 == pytest.approx(6.0 * (1 + LIFT.plant.da_m))
