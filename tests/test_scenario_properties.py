@@ -20,15 +20,73 @@ VALUES = st.one_of(
 )
 
 
-def _allowed(f, value) -> bool:
-    """The rule of params.py, restated: what a field accepts (before cross-field checks)."""
-    if f.metadata.get("choices"):
-        return value in f.metadata["choices"]
+# The independent oracle: what each key accepts on top of the lift preset, written out from the paper (Sect. 4.1,
+# eqs. 1-28) and the README / `teleop-mj scenarios`, not read from params.py. "int": a whole number (3.0 is 3);
+# every number must be finite. The cross-field rules are evaluated with the lift defaults of the other keys
+# (dt = 1e-4 s, floor time constant 1e-3 s, observer r = 3, o_P = 100, o_F = 200, gamma = 5/3).
+DT, T_FLOOR, R, O_FAST = 1e-4, 1e-3, 3, 200.0
+
+
+def _period_ok(period):  # observer poles: o T <= min(1, 2/r) for the faster pole
+    return O_FAST * period <= min(1.0, 2.0 / R)
+
+
+def _whole_steps(x):  # a control period that is a whole number >= 1 of physics steps
+    n = x / DT
+    return round(n) >= 1 and abs(n - round(n)) <= 1e-9 * n
+
+
+ANY = lambda v: True  # noqa: E731
+POS = lambda v: v > 0  # noqa: E731
+NONNEG = lambda v: v >= 0  # noqa: E731
+ORACLE = {
+    "sim.duration": ("float", lambda v: DT <= v and v / DT <= 2e8),
+    "sim.dt": ("float", lambda v: 0 < v <= 1e-3 and v <= T_FLOOR / 2 and v <= 10.0 and O_FAST * v <= 2 / R),
+    "sim.control_every": ("int", lambda v: v >= 1 and _period_ok(v * DT)),
+    "sim.control_dt": ("float", lambda v: v == 0 or (v > 0 and _whole_steps(v) and _period_ok(v))),
+    "sim.log_every": ("int", lambda v: v >= 1),
+    "teleop.alpha": ("float", POS), "teleop.beta": ("float", POS), "teleop.tau_max": ("float", POS),
+    "operator.M_h": ("float", POS), "operator.k_h": ("float", NONNEG), "operator.b_h": ("float", POS),
+    "operator.lambda_h": ("float", NONNEG), "operator.s_ref_amp": ("float", NONNEG),
+    "operator.t_turn": ("float", POS), "operator.cycles": ("int", lambda v: v >= 1),
+    "body.M_e": ("float", POS), "body.g": ("float", NONNEG),
+    "body.floor_timeconst": ("float", lambda v: v >= 2 * DT),
+    "contact.D_h": ("float", NONNEG), "contact.K_h": ("float", POS),
+    "contact.D_e": ("float", NONNEG), "contact.K_e": ("float", POS),
+    # a_m, a_s stay positive: 0 <= da < 1; the other multiples and tau_ext may take any sign
+    "plant.da_m": ("float", lambda v: 0 <= v < 1), "plant.db_m": ("float", ANY), "plant.dg_m": ("float", ANY),
+    "plant.da_s": ("float", lambda v: 0 <= v < 1), "plant.db_s": ("float", ANY), "plant.dg_s": ("float", ANY),
+    "plant.tau_ext": ("float", ANY), "plant.kinematics": ("str", lambda v: v in ("geometric", "ideal")),
+    "nominal.a_mn": ("float", POS), "nominal.b_mn_q": ("float", ANY), "nominal.b_mn_dq": ("float", ANY),
+    "nominal.g_mn": ("float", ANY), "nominal.a_sn": ("float", POS), "nominal.b_sn_q": ("float", ANY),
+    "nominal.b_sn_dq": ("float", ANY), "nominal.g_sn": ("float", ANY),
+    "nominal.D_hn": ("float", POS), "nominal.K_hn": ("float", POS), "nominal.D_en": ("float", POS),
+    "nominal.K_en": ("float", POS),
+    # gamma = p/q with p, q odd and 1 < gamma < 2 (eq. 26): with q = 3 only p = 5, with p = 5 only q = 3
+    "tsm.gamma_p": ("int", lambda v: v == 5), "tsm.gamma_q": ("int", lambda v: v == 3),
+    "tsm.c_1": ("float", POS), "tsm.eta_1": ("float", POS), "tsm.rho_1": ("float", lambda v: 0 < v < 1),
+    "tsm.K_P": ("float", POS), "tsm.eta_2": ("float", POS), "tsm.rho_2": ("float", lambda v: 0 < v < 1),
+    "tsm.K_F": ("float", POS),
+    "observer.r": ("int", lambda v: 1 <= v <= 8 and O_FAST * DT <= min(1.0, 2.0 / v)),
+    "observer.o_P": ("float", lambda v: v > 0 and v * DT <= 2 / R),
+    "observer.o_F": ("float", lambda v: v > 0 and v * DT <= 2 / R),
+    "sensors.q_noise": ("float", NONNEG), "sensors.dq_noise": ("float", NONNEG), "sensors.f_noise": ("float", NONNEG),
+}
+
+
+def test_the_oracle_covers_every_key():
+    assert sorted(ORACLE) == sorted(f"{s}.{f.name}" for s, f in FIELDS)
+
+
+def _allowed(name, value) -> bool:
+    kind, rule = ORACLE[name]
+    if kind == "str":
+        return isinstance(value, str) and rule(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         return False
-    if f.type == "int" and not float(value).is_integer():
+    if kind == "int" and not float(value).is_integer():
         return False
-    return P._CHECKS[f.metadata["check"]][0](value)
+    return rule(value)
 
 
 @settings(max_examples=400, deadline=None)
@@ -40,8 +98,9 @@ def test_a_value_is_taken_exactly_or_refused_naming_the_key(key, value):
         sc = LIFT.replace({name: value})
     except ValueError as exc:
         assert name in str(exc), str(exc)
+        assert not _allowed(name, value), f"{name} = {value!r} was refused: {exc}"
         return
-    assert _allowed(f, value), f"{name} = {value!r} was accepted"
+    assert _allowed(name, value), f"{name} = {value!r} was accepted"
     got = getattr(getattr(sc, section), f.name)
     assert got == value and type(got) is (int if f.type == "int" else float if f.type == "float" else str)
 
@@ -59,6 +118,7 @@ def test_cli_set_text_is_parsed_exactly_or_refused(key, text):
         assert name in str(exc), str(exc)
         return
     got = getattr(getattr(sc, section), f.name)
+    assert _allowed(name, got), f"--set {name}={text!r} was accepted as {got!r}"
     expect = int(text) if f.type == "int" else float(text) if f.type == "float" else text.strip()
     assert got == expect and math.isfinite(got) if f.type != "str" else got == expect
 
@@ -67,3 +127,31 @@ def test_cli_bad_set_exits_2_without_running(tmp_path, capsys):
     out = tmp_path / "r"
     assert main(["run", "--set", "sim.duration=-3", "--out", str(out)]) == 2
     assert "sim.duration = -3.0: must be > 0" in capsys.readouterr().err and not out.exists()
+
+
+def test_cli_observer_too_fast_for_the_period_exits_2(tmp_path, capsys):
+    """The issue's repro is refused up front with one line naming the key, the period and the largest pole."""
+    out = tmp_path / "r"
+    assert main(["run", "--set", "observer.o_F=1900", "--set", "sim.control_dt=1e-3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "observer.o_F = 1900 rad/s with a control period of 0.001 s" in err
+    assert "need observer.o_F <= 666.667 rad/s" in err and "Traceback" not in err and not out.exists()
+
+
+PROBES = [-1, 0, 0.0, 1e-5, 1e-4, 2e-4, 3e-4, 5e-4, 6e-4, 1e-3, 2e-3, 3.3e-3, 3.4e-3, 0.5, 0.9999, 1, 1.0, 2, 3, 4, 5,
+          7, 8, 9, 2.5, 6666.0, 6667.0, 2e4, 2.1e4, math.inf, "ideal"]
+
+
+def test_edge_values_are_taken_exactly_when_the_oracle_allows_them():
+    """Deterministic probes at the documented edges (dt = 5e-4 vs the floor, 3.3 ms vs the observer, r = 8, ...),
+    both ways: refused naming the key when the oracle says no, taken when it says yes."""
+    for section, f in FIELDS:
+        name = f"{section}.{f.name}"
+        for value in PROBES:
+            try:
+                LIFT.replace({name: value})
+                taken = True
+            except ValueError as exc:
+                assert name in str(exc), str(exc)
+                taken = False
+            assert taken == _allowed(name, value), f"{name} = {value!r}: taken {taken}"
