@@ -6,8 +6,10 @@ Three runs of the scenario with the same controller: the ODE reference (teleop_m
 (1)-(5), RK4, rigid floor), the MuJoCo plant with the paper's kinematics (plant.kinematics = ideal)
 and the default MuJoCo plant (geometric levers). Prints
 
-1. ideal MuJoCo vs reference over the whole run, impact included: max and RMS of the position and
-   force differences, also away from the 0.5 s after touch-down, and lift-off/touch-down times;
+1. ideal MuJoCo vs reference over the whole run, impact included: max and RMS of the position, force,
+   torque and true lumped disturbance (d_P, d_F) differences, also away from the 0.5 s after
+   touch-down and in the lifted window (where tests/test_reference.py bounds the torques and d_P, d_F:
+   a wrong plant term shows there even when the observers keep the states right), and lift-off/touch-down times;
 2. geometric vs ideal MuJoCo: the same differences, and the tracking errors e_P, e_F in the lifted
    window of each run.
 """
@@ -26,7 +28,7 @@ from teleop_mj.scenario import load
 from teleop_mj.sim import simulate
 
 SIGNALS = (("s_h", "m"), ("s_m", "m"), ("s_s", "m"), ("s_e", "m"), ("f_h", "N"), ("f_e", "N"),
-           ("e_P", "m"), ("e_F", "N"), ("tau_m", "N m"), ("tau_s", "N m"))
+           ("e_P", "m"), ("e_F", "N"), ("tau_m", "N m"), ("tau_s", "N m"), ("d_P", "m/s^2"), ("d_F", "N/s"))
 AFTER_TOUCH_DOWN = 0.5  # s
 
 
