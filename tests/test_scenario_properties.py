@@ -41,7 +41,8 @@ POS = lambda v: v > 0  # noqa: E731
 NONNEG = lambda v: v >= 0  # noqa: E731
 ORACLE = {
     "sim.duration": ("float", lambda v: DT <= v and v / DT <= 2e8),
-    "sim.dt": ("float", lambda v: 0 < v <= 1e-3 and v <= T_FLOOR / 2 and v <= 10.0 and O_FAST * v <= 2 / R),
+    # a fine enough step for K_h, at most 2e8 steps in the 10 s run, >= 2 steps per floor time constant
+    "sim.dt": ("float", lambda v: 0 < v <= 1e-3 and 10.0 / v <= 2e8 and v <= T_FLOOR / 2 and O_FAST * v <= 2 / R),
     "sim.control_every": ("int", lambda v: v >= 1 and _period_ok(v * DT)),
     "sim.control_dt": ("float", lambda v: v == 0 or (v > 0 and _whole_steps(v) and _period_ok(v))),
     "sim.log_every": ("int", lambda v: v >= 1),
@@ -138,7 +139,7 @@ def test_cli_observer_too_fast_for_the_period_exits_2(tmp_path, capsys):
     assert "need observer.o_F <= 666.667 rad/s" in err and "Traceback" not in err and not out.exists()
 
 
-PROBES = [-1, 0, 0.0, 1e-5, 1e-4, 2e-4, 3e-4, 5e-4, 6e-4, 1e-3, 2e-3, 3.3e-3, 3.4e-3, 0.5, 0.9999, 1, 1.0, 2, 3, 4, 5,
+PROBES = [-1, 0, 0.0, 1e-8, 5e-8, 1e-5, 1e-4, 2e-4, 3e-4, 5e-4, 6e-4, 1e-3, 2e-3, 3.3e-3, 3.4e-3, 0.5, 0.9999, 1, 1.0, 2, 3, 4, 5,
           7, 8, 9, 2.5, 6666.0, 6667.0, 2e4, 2.1e4, math.inf, "ideal"]
 
 
