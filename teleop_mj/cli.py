@@ -1,9 +1,16 @@
 """Command line: `teleop-mj run | compare | scenarios` (also `python -m teleop_mj`).
 
 Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
-existing non-empty --out without --force), reported in one line without a traceback; 4 the run
-diverged; 3 --video was required and no OpenGL backend works; 130 / 143 interrupted by SIGINT / SIGTERM. Diverged and interrupted runs still save
-what they computed, with that status in summary.json.
+existing non-empty --out without --force, an --out in use by another run), reported in one line
+without a traceback; 3 --video was required and no OpenGL backend works; 4 the run diverged; 5 the
+run finished but its results could not be moved into --out (they are kept in the staging folder
+the message names); 130 / 143 interrupted by SIGINT / SIGTERM. Diverged and interrupted runs still
+save what they computed, with that status in summary.json; a stop while the video renders keeps
+the finished run, prints its table and folder, and marks the video interrupted.
+
+After the table, a finished run's warnings (teleop_mj.health: saturation, a lift that never
+happened, tracking far above its usual level) go to stderr, one line each, also with --quiet; a
+run that stopped early gets its one stop line instead (its warnings are in summary.json).
 """
 
 from __future__ import annotations
@@ -17,10 +24,10 @@ import threading
 from datetime import datetime
 from pathlib import Path
 
-from teleop_mj import scenario as scenario_mod
+from teleop_mj import __version__, scenario as scenario_mod
 from teleop_mj.outputs.artifacts import Artifacts
 from teleop_mj.control.controller import METHODS
-from teleop_mj.errors import Interrupted, VideoError, clear_stop, request_stop, stop_requested
+from teleop_mj.errors import Interrupted, ResultsNotPlaced, VideoError, clear_stop, request_stop, stop_requested
 from teleop_mj.outputs.folders import OutputError, check_out
 from teleop_mj.progress import Progress, wanted as progress_wanted
 
@@ -50,7 +57,7 @@ def _import_mujoco() -> None:
             del sys.modules[name]
         import mujoco  # noqa: F401,F811
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_VIDEO, EXIT_DIVERGED = 0, 2, 3, 4
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_VIDEO, EXIT_DIVERGED, EXIT_NOT_PLACED = 0, 2, 3, 4, 5
 EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
 
 
@@ -76,14 +83,30 @@ def _positive_float(name: str):
     return parse
 
 
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed {text!r}: must be a whole number >= 0") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed {text!r}: must be a whole number >= 0 (numpy's seeds are"
+                                         " non-negative)")
+    return v
+
+
 def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="lift", metavar="NAME|FILE",
-                   help=f"preset ({', '.join(scenario_mod.PRESETS)}) or a .toml file (default: lift)")
-    p.add_argument("--duration", type=_positive_float("--duration"), metavar="S", help="simulated time [s] (default 10)")
-    p.add_argument("--dt", type=_positive_float("--dt"), metavar="S", help="physics step [s] (default 1e-4)")
+                   help=f"preset ({', '.join(scenario_mod.PRESETS)}) or a .toml file that starts from its"
+                        " `preset = NAME` (lift if the file names none) and overrides [section] keys (default: lift)")
+    p.add_argument("--duration", type=_positive_float("--duration"), metavar="S",
+                   help="simulated time [s] (default 10); overrides sim.duration of the scenario and of --set")
+    p.add_argument("--dt", type=_positive_float("--dt"), metavar="S",
+                   help="physics step [s] (default 1e-4); overrides sim.dt of the scenario and of --set")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. --set teleop.beta=0.05 (repeatable; see `teleop-mj scenarios`)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run's random generator (sensor noise)")
+                   help="override a scenario key, e.g. --set teleop.beta=0.05 (repeatable; see `teleop-mj scenarios`)."
+                        " Precedence, last wins: preset < .toml file < --set < --duration/--dt")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
+                   help="seed (>= 0) of the run's random generator (sensor noise; default 0)")
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<scenario>-<controller>-<time>/)")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out folder")
     p.add_argument("--no-video", action="store_true", help="do not render video.mp4")
@@ -105,6 +128,7 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="teleop-mj", description="MuJoCo bilateral teleoperation lift robot: ENDOB + continuous TSM")
+    parser.add_argument("--version", action="version", version=f"teleop-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate one scenario with one controller")
     _scenario_options(run)
@@ -139,11 +163,28 @@ def _default_out(scenario_name: str, what: str) -> Path:
     return Path("runs") / f"{scenario_name}-{what}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
-def _print_summary(summaries: dict[str, dict], out: Path) -> None:
+def _report(summaries: dict[str, dict], where: str, *, quiet: bool) -> None:
+    """The table and the folder on stdout (unless quiet), then each run's warnings on stderr."""
     from teleop_mj import runner
 
-    print(runner.table(summaries))
-    print(f"results: {out}")
+    if not quiet and summaries:
+        print(runner.table(summaries))
+        print(f"results: {where}", flush=True)
+    for c, s in summaries.items():
+        if s["status"] != "ok":  # the one line of _exit_for says why it stopped; summary.json has the rest
+            continue
+        for w in s.get("warnings", []):
+            print(f"teleop-mj: warning: {c}: {w}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _shown_if_not_placed(quiet: bool):
+    """Results that could not be moved into --out: show them, say where they are (exit 5)."""
+    try:
+        yield
+    except ResultsNotPlaced as exc:
+        _report(exc.summaries, f"{exc.where} (not {exc.out}: see below)", quiet=quiet)
+        raise
 
 
 def cmd_run(args, argv) -> int:
@@ -155,11 +196,10 @@ def cmd_run(args, argv) -> int:
     art = dataclasses.replace(resolve_artifacts(args), show_progress=progress_wanted(args.quiet))
     show = progress_wanted(args.quiet) and sc.sim.duration >= 2.0
     progress = Progress(f"{sc.name}/{args.controller}") if show else None
-    with _internal_errors():
+    with _shown_if_not_placed(args.quiet), _internal_errors():
         summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
                              command=runner.command_line(argv), art=art, progress=progress)
-    if not args.quiet:
-        _print_summary({args.controller: summary}, out)
+    _report({args.controller: summary}, str(out), quiet=args.quiet)
     return _exit_for([summary])
 
 
@@ -181,11 +221,14 @@ def cmd_compare(args, argv) -> int:
         if not args.quiet:
             print(f"{c}: done in {s['wall_s']:.1f} s", file=sys.stderr)
 
-    with _internal_errors():
-        summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
-                                   command=runner.command_line(argv), art=art, on_done=on_done)
-    if not args.quiet:
-        _print_summary(summaries, out)
+    try:
+        with _shown_if_not_placed(args.quiet), _internal_errors():
+            summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
+                                       command=runner.command_line(argv), art=art, on_done=on_done)
+    except (KeyboardInterrupt, Interrupted) as exc:  # what was saved is in place: show it, then stop
+        _report(getattr(exc, "summaries", {}), str(out), quiet=args.quiet)
+        raise
+    _report(summaries, str(out), quiet=args.quiet)
     return _exit_for(list(summaries.values()))
 
 
@@ -204,6 +247,13 @@ def _exit_for(summaries: list[dict]) -> int:
     """Report a run that did not finish (one line on stderr) and pick the exit code."""
     code = EXIT_OK
     for s in summaries:
+        stopped = s.get("artifacts", {}).get("interrupted")
+        if s["status"] == "ok" and stopped:
+            which = [k for k, v in s["artifacts"].items() if isinstance(v, dict) and "interrupted" in v]
+            print(f"teleop-mj: {s['controller']}: interrupted by {stopped} while making the"
+                  f" {', '.join(which) or 'artifacts'}: the finished run is saved without"
+                  f" {'it' if len(which) == 1 else 'them'} (summary.json -> artifacts)", file=sys.stderr)
+            code = code or EXIT_INTERRUPTED.get(stopped, 130)
         if s["status"] == "ok":
             continue
         print(f"teleop-mj: {s['controller']}: {s['message']}; partial results saved", file=sys.stderr)
@@ -235,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
     except VideoError as exc:
         print(f"teleop-mj: error: --video: {exc}", file=sys.stderr)
         return EXIT_NO_VIDEO
+    except ResultsNotPlaced as exc:
+        print(f"teleop-mj: error: {exc}", file=sys.stderr)
+        return EXIT_NOT_PLACED
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     except (KeyboardInterrupt, Interrupted) as exc:

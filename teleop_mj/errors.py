@@ -15,6 +15,18 @@ class VideoError(Exception):
     """No OpenGL backend works (the message says what to install), or rendering failed."""
 
 
+class ResultsNotPlaced(Exception):
+    """A run's results are complete but could not be moved into --out: they are kept in ``where``.
+
+    ``summaries`` ({controller: summary}) is filled in by the runner, so the CLI can still show them.
+    """
+
+    def __init__(self, out, where, reason: str):
+        super().__init__(f"could not move the results into {out} ({reason}): they are kept in {where}")
+        self.out, self.where, self.reason = out, where, reason
+        self.summaries: dict = {}
+
+
 # A signal handler only records the request; the loops check it at safe points and raise
 # Interrupted there (raising inside a handler can land in any code, even a weakref callback).
 _stop = {"signal": ""}

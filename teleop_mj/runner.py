@@ -13,33 +13,29 @@ import platform
 import shutil
 import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from importlib import metadata
 from pathlib import Path
 from typing import Callable
 
 import mujoco
 import numpy as np
 
-from teleop_mj import metrics
+from teleop_mj import __version__, health, metrics
 from teleop_mj.outputs.artifacts import NONE, Artifacts, write_compare_artifacts, write_run_artifacts
 from teleop_mj.outputs.folders import Staging, write_json
 from teleop_mj.result import Result
-from teleop_mj.errors import Interrupted, check_stop, request_stop
+from teleop_mj.errors import Interrupted, ResultsNotPlaced, check_stop, request_stop
 from teleop_mj.sim import simulate
 
 
 def versions() -> dict[str, str]:
-    try:
-        own = metadata.version("teleop_mj")
-    except metadata.PackageNotFoundError:
-        own = "unknown"
-    return {"teleop_mj": own, "mujoco": mujoco.__version__, "numpy": np.__version__,
+    return {"teleop_mj": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
             "python": platform.python_version()}
 
 
 def summarize(result, *, command: str) -> dict:
     sim = result.scenario.sim
     simulated = result.steps * sim.dt
+    m = metrics.compute(result)
     return {
         "command": command,
         "status": result.status,
@@ -60,7 +56,8 @@ def summarize(result, *, command: str) -> dict:
         "wall_s": result.wall_s,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "mujoco_warnings": result.warnings,
-        "metrics": metrics.compute(result),
+        "metrics": m,
+        "warnings": health.check(result, m),
         "versions": versions(),
         "parameters": result.scenario.to_dict(),
     }
@@ -70,7 +67,10 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
     """Write a finished (or stopped) run into ``folder``: timeseries, summary, artifacts, summary again.
 
     The summary is written before the artifacts (a stop while rendering keeps the run) and again
-    after, with what they made. A run that was interrupted makes none: the user wants out.
+    after, with what they made. A run that was interrupted makes none: the user wants out. A stop
+    while the artifacts are made ends them, not the run: the summary records which artifact was
+    interrupted (``artifacts.interrupted`` = the signal's name, ``artifacts.<name>.interrupted``)
+    and is returned as usual; the caller decides the exit code.
     """
     result.save_npz(folder / "timeseries.npz")
     summary = summarize(result, command=command)
@@ -83,9 +83,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
         try:
             write_run_artifacts(folder, result, art, made=made)
         except (KeyboardInterrupt, Interrupted) as exc:
-            summary["artifacts"] = {**made, "interrupted": getattr(exc, "signal_name", "SIGINT")}
-            write_json(folder / "summary.json", summary)
-            raise
+            made["interrupted"] = getattr(exc, "signal_name", "SIGINT")
         summary["artifacts"] = made
     write_json(folder / "summary.json", summary)
     return summary
@@ -93,9 +91,15 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
 
 def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command: str, art: Artifacts = NONE,
         progress: Callable[[float], None] | None = None) -> dict:
-    with Staging(out, force=force) as tmp:
-        result = simulate(scenario, controller, seed=seed, progress=progress)
-        return write_run(tmp, result, command=command, art=art)
+    summary: dict = {}
+    try:
+        with Staging(out, force=force) as tmp:
+            result = simulate(scenario, controller, seed=seed, progress=progress)
+            summary = write_run(tmp, result, command=command, art=art)
+    except ResultsNotPlaced as exc:
+        exc.summaries = {controller: summary} if summary else {}
+        raise
+    return summary
 
 
 def _worker_init() -> None:
@@ -145,14 +149,32 @@ def table(summaries: dict[str, dict]) -> str:
 def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: int, command: str,
             art: Artifacts = NONE, on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
     """One run per controller in out/<controller>/ (both cores), comparison.json and .md, and the
-    overlaid artifacts (figures/, recording.rrd, the side-by-side video.mp4)."""
+    overlaid artifacts (figures/, recording.rrd, the side-by-side video.mp4).
+
+    A stop (Ctrl-C, SIGTERM) is raised again once what was saved is in place, carrying the
+    summaries of the runs that saved (``exc.summaries``) for the caller to show.
+    """
+    summaries: dict[str, dict] = {}
+    try:
+        stopped = _compare_in(scenario, controllers, out=out, force=force, seed=seed, command=command, art=art,
+                              on_done=on_done, summaries=summaries)
+    except ResultsNotPlaced as exc:
+        exc.summaries = summaries
+        raise
+    if stopped is not None:
+        stopped.summaries = summaries
+        raise stopped
+    return summaries
+
+
+def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_done, summaries: dict):
+    """compare's work, filling ``summaries`` in controller order; returns the stop that ended it, or None."""
     with Staging(out, force=force) as tmp:
         jobs = []
         for c in controllers:
             (tmp / c).mkdir()
             # live viewers take the comparison's one recording, not each run's
             jobs.append((scenario, c, seed, str(tmp / c), command, dataclasses.replace(art, spawn=False, connect=None, show_progress=False)))
-        summaries: dict[str, dict] = {}
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
         # spawn, not fork: a forked child can inherit a lock held by a thread of the parent (rerun's,
@@ -181,10 +203,12 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
         for c in controllers:
             if c not in summaries:
                 shutil.rmtree(tmp / c, ignore_errors=True)
-        summaries = {c: summaries[c] for c in controllers if c in summaries}
+        ordered = {c: summaries.pop(c) for c in controllers if c in summaries}
+        summaries.update(ordered)
         comparison = {"command": command, "scenario": scenario.name, "seed": seed, "controllers": controllers,
                       "status": {c: s["status"] for c, s in summaries.items()},
                       "metrics": {c: s["metrics"] for c, s in summaries.items()},
+                      "warnings": {c: s["warnings"] for c, s in summaries.items()},
                       "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
         write_json(tmp / "comparison.json", comparison)
         if stopped is None:
@@ -196,12 +220,12 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
                 stopped = exc
                 made["interrupted"] = getattr(exc, "signal_name", "SIGINT")
             comparison["artifacts"] = made
+        notes = "".join(f"- {c}: {w}\n" for c, s in summaries.items() for w in s["warnings"])
         (tmp / "comparison.md").write_text(
-            f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n", encoding="utf-8")
+            f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n"
+            + (f"\nWarnings:\n\n{notes}" if notes else ""), encoding="utf-8")
         write_json(tmp / "comparison.json", comparison)
-    if stopped is not None:
-        raise stopped
-    return summaries
+    return stopped
 
 
 def command_line(argv: list[str]) -> str:

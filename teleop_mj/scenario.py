@@ -87,8 +87,9 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def preset(name: str) -> Scenario:
+    """The preset ``name`` (one of PRESETS)."""
     if name not in PRESETS:
-        raise ValueError(f"unknown scenario preset {name!r}: choose one of {', '.join(PRESETS)} or give a .toml file")
+        raise ValueError(f"unknown scenario preset {name!r}: choose one of {', '.join(PRESETS)}")
     return Scenario(name=name).replace(PRESETS[name][1])
 
 
@@ -146,7 +147,13 @@ def parse_set(items: list[str]) -> dict[str, str]:
 
 
 def load(spec: str) -> Scenario:
-    """A preset name, or a path to a .toml file that starts from a preset and overrides keys."""
+    """A preset name, or a path to a UTF-8 .toml file that starts from a preset and overrides keys.
+
+    The file's top-level ``preset = "NAME"`` names the preset it starts from; a file without it
+    starts from ``lift``. Every other top-level key is a ``[section]`` table of overrides. The
+    scenario is named after the file (its stem). On the command line, --set and then --duration /
+    --dt override the file's values (precedence, last wins: preset < file < --set < --duration/--dt).
+    """
     if spec in PRESETS:
         return preset(spec)
     path = Path(spec)
@@ -158,6 +165,9 @@ def load(spec: str) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"cannot read scenario file {spec!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"scenario file {spec!r} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at"
+                         f" offset {exc.start}): save it as UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -165,6 +175,9 @@ def load(spec: str) -> Scenario:
     base = data.pop("preset", "lift")
     if not isinstance(base, str):
         raise ValueError(f"scenario file {spec!r}: preset must be a string, one of {', '.join(PRESETS)}")
+    if base not in PRESETS:
+        raise ValueError(f"scenario file {spec!r}: preset = {base!r} is not a preset: choose one of"
+                         f" {', '.join(PRESETS)} (or leave `preset` out to start from lift)")
     overrides: dict[str, Any] = {}
     for section, table in data.items():
         if not isinstance(table, dict):

@@ -160,7 +160,7 @@ def test_ctrl_c_while_rendering_keeps_the_finished_run(tmp_path):
     assert proc.returncode == 130, err
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["samples"] == 30_000
-    assert s["artifacts"]["interrupted"] == "SIGINT" and "video" not in s["artifacts"]
+    assert s["artifacts"]["interrupted"] == "SIGINT" and s["artifacts"]["video"]["interrupted"] == "SIGINT"
     assert not list(out.glob("*.mp4")) and "Traceback" not in err
 
 

@@ -85,13 +85,20 @@ def write_compare_artifacts(folder: Path, results: dict, art: Artifacts, *, made
 
 
 def _write(folder: Path, what, art: Artifacts, *, compare: bool, made: dict) -> dict:
-    if art.figures:
-        made["figures"] = _attempt("figures", lambda: _figures(folder, what, compare))
-    if art.rerun:
-        made["rerun"] = _attempt("recording", lambda: _recording(folder, art, what, compare=compare))
-    if art.video:
-        made["video"] = _attempt("video", lambda: _video(folder, what, art, compare), required=art.video_required)
-    elif art.video_skipped:
+    rendered: dict = {}  # how far the video got, for the summary if it is interrupted
+    steps = [("figures", "figures", art.figures, lambda: _figures(folder, what, compare), False),
+             ("rerun", "recording", art.rerun, lambda: _recording(folder, art, what, compare=compare), False),
+             ("video", "video", art.video, lambda: _video(folder, what, art, compare, rendered), art.video_required)]
+    for key, name, wanted, make, required in steps:
+        if not wanted:
+            continue
+        try:
+            made[key] = _attempt(name, make, required=required)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            # the one being made (or about to be) is recorded as such; the later ones are absent
+            made[key] = {"interrupted": getattr(exc, "signal_name", "SIGINT"), "file": None, **rendered}
+            raise
+    if not art.video and art.video_skipped:
         made["video"] = {"skipped": art.video_skipped}
     return made
 
@@ -117,19 +124,25 @@ def _figures(folder: Path, what, compare: bool) -> list[str]:
     return [f"figures/{p.name}" for p in draw(what, folder / "figures")]
 
 
-def _video(folder: Path, what, art: Artifacts, compare: bool) -> dict:
+def _video(folder: Path, what, art: Artifacts, compare: bool, rendered: dict) -> dict:
     from teleop_mj.outputs import video
 
     render = video.render_side_by_side if compare else video.render_video
     bar = Progress("video") if art.show_progress else None
 
-    def progress(frac: float) -> None:  # every frame: a stop request ends the video, not the run
+    def progress(frac: float) -> None:  # every 1 % of the frames: a stop request ends the video, not the run
+        rendered["rendered_fraction"] = frac
         check_stop()
         if bar is not None:
             bar(frac)
 
-    info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
-                  progress=progress)
+    try:
+        info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height,
+                      fps=art.fps, progress=progress)
+    except (KeyboardInterrupt, Interrupted):
+        if bar is not None:
+            sys.stderr.write("\n")  # end the bar's line before the table is printed
+        raise
     return {"file": "video.mp4", **info}
 
 
