@@ -7,6 +7,8 @@ import sys
 import numpy as np
 import pytest
 
+import teleop_mj
+from teleop_mj import scenario
 from teleop_mj.cli import main
 from teleop_mj.result import SIGNALS
 
@@ -104,6 +106,9 @@ def test_an_empty_existing_out_is_fine(tmp_path, capsys):
     (["run", "--scenario", "moon"], "unknown scenario 'moon'"),
     (["run", "--scenario", "missing.toml"], "cannot read scenario file 'missing.toml'"),
     (["run", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    (["run", "--seed", "-1"], "--seed '-1': must be a whole number >= 0"),
+    (["compare", "--seed", "-1"], "--seed '-1': must be a whole number >= 0"),
+    (["run", "--seed", "1.5"], "--seed '1.5': must be a whole number >= 0"),
     (["compare", "--controllers", "endob,pid"], "--controllers 'endob,pid': each must be one of"),
     (["walk"], "invalid choice: 'walk'"),
     ([], "the following arguments are required"),
@@ -120,6 +125,66 @@ def test_bad_toml_file(tmp_path, capsys):
     bad.write_text("[teleop\nbeta = 1")
     code, _, err = run_cli(capsys, "run", "--scenario", str(bad), *SHORT)
     assert code == 2 and "is not valid TOML" in one_line_error(err)
+
+
+def test_an_unknown_preset_in_a_toml_file_says_so(tmp_path, capsys):
+    f = tmp_path / "moon.toml"
+    f.write_text('preset = "moon"\n')
+    code, _, err = run_cli(capsys, "run", "--scenario", str(f), *SHORT)
+    line = one_line_error(err)
+    assert code == 2 and f"scenario file {str(f)!r}: preset = 'moon' is not a preset: choose one of lift," in line
+    assert "give a .toml file" not in line
+
+
+def test_a_file_that_is_not_utf8_is_named(tmp_path, capsys):
+    f = tmp_path / "latin1.toml"
+    f.write_bytes('[body]\n# Körper\nM_e = 90.0\n'.encode("latin-1"))
+    code, _, err = run_cli(capsys, "run", "--scenario", str(f), *SHORT)
+    line = one_line_error(err)
+    assert code == 2 and f"scenario file {str(f)!r} is not UTF-8 text (byte 0xf6 at offset 10)" in line
+
+
+def test_a_file_without_preset_starts_from_lift_and_says_so(tmp_path, capsys):
+    f = tmp_path / "plain.toml"
+    f.write_text("[body]\nM_e = 70.0\n")
+    out = tmp_path / "r"
+    assert main(["run", "--scenario", str(f), "--out", str(out), *SHORT]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert p["body"]["M_e"] == 70.0 and p["teleop"]["beta"] == 0.04 == scenario.preset("lift").teleop.beta
+    assert "starts from ``lift``" in scenario.load.__doc__
+    assert main(["run", "--help"]) == 0
+    assert "(lift if the file names none)" in " ".join(capsys.readouterr().out.split())
+
+
+def test_duration_and_dt_override_the_file_and_set(tmp_path, capsys):
+    """Precedence, last wins: preset < file < --set < --duration/--dt; --help says so."""
+    f = tmp_path / "long.toml"
+    f.write_text("[sim]\nduration = 5.0\ndt = 1e-4\n")
+
+    def resolved(*extra):
+        out = tmp_path / f"r{len(list(tmp_path.iterdir()))}"
+        assert main(["run", "--scenario", str(f), "--out", str(out), "--quiet", *NO_ARTIFACTS, *extra]) == 0
+        return json.loads((out / "summary.json").read_text())["parameters"]["sim"]
+
+    assert resolved("--set", "sim.duration=0.2")["duration"] == 0.2
+    sim = resolved("--set", "sim.duration=0.3", "--duration", "0.1", "--set", "sim.dt=1e-4", "--dt", "2e-4")
+    assert sim["duration"] == 0.1 and sim["dt"] == 2e-4
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "overrides sim.duration of the scenario and of --set" in text
+    assert "overrides sim.dt of the scenario and of --set" in text
+    assert "preset < .toml file < --set < --duration/--dt" in text
+
+
+def test_version(capsys):
+    import tomllib
+    from pathlib import Path
+
+    expected = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["version"]
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"teleop-mj {expected}"
+    s_version = teleop_mj.__version__
+    assert s_version == expected
 
 
 def test_toml_scenario_overrides_and_is_named_after_the_file(tmp_path, capsys):

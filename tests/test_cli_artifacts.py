@@ -2,6 +2,7 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 
@@ -11,7 +12,7 @@ import pytest
 from teleop_mj.cli import main
 from teleop_mj.outputs.figures import FIGURES
 from teleop_mj.outputs.video import select_backend
-from teleop_mj.errors import VideoError
+from teleop_mj.errors import VideoError, clear_stop, request_stop
 
 SMALL_VIDEO = ["--fps", "10", "--width", "320", "--height", "240"]
 
@@ -108,3 +109,48 @@ def test_required_video_without_backend_exits_3(tmp_path):
     assert proc.returncode == 3
     assert "--video: MUJOCO_GL=banana does not work" in one_line_error(proc.stderr)
     assert not out.exists()
+
+
+def _stop_rendering_after(monkeypatch, frames: int, how: str):
+    """The renderer stops after ``frames`` frames: Ctrl-C (a KeyboardInterrupt anywhere) or a
+    SIGTERM's stop request (seen at the next frame's check)."""
+    from teleop_mj.outputs import video
+
+    real = video._frames
+
+    def frames_then_stop(*a, **kw):
+        gen = real(*a, **kw)
+        try:
+            for n, frame in enumerate(gen):
+                if n == frames:
+                    if how == "SIGINT":
+                        raise KeyboardInterrupt
+                    request_stop(signal.SIGTERM)
+                yield frame
+        finally:
+            gen.close()
+
+    monkeypatch.setattr(video, "_frames", frames_then_stop)
+
+
+@needs_gl
+@pytest.mark.parametrize("how, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_stop_during_the_video_keeps_the_run_and_shows_it(tmp_path, capsys, monkeypatch, how, code):
+    out = tmp_path / "r"
+    _stop_rendering_after(monkeypatch, 2, how)
+    try:
+        assert main(["run", "--duration", "1", "--out", str(out), "--no-rerun", *SMALL_VIDEO]) == code
+    finally:
+        clear_stop()
+    stdout, err = capsys.readouterr()
+    assert "| e_P_max_after_1s |" in stdout or "| e_P_max_steady |" in stdout  # the table
+    assert f"results: {out}" in stdout
+    assert f"interrupted by {how} while making the video: the finished run is saved without it" in err
+    assert "Traceback" not in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["samples"] == 10_000
+    assert s["artifacts"]["interrupted"] == how
+    v = s["artifacts"]["video"]
+    assert v["interrupted"] == how and v["file"] is None and 0 < v["rendered_fraction"] < 1
+    assert s["artifacts"]["figures"] == [f"figures/{f}" for f in FIGURES]  # made before the video
+    assert not list(out.glob("*.mp4")) and not list(out.glob(".*"))
