@@ -210,6 +210,23 @@ def test_compare_writes_one_run_per_controller_and_a_table(tmp_path, capsys):
     md = (out / "comparison.md").read_text()
     assert "| metric | unit | endob | baseline |" in md and "| e_P_max_steady |" in md
     assert "| metric | unit | endob | baseline |" in stdout
+    assert comp["warnings"] == {"endob": [], "baseline": []}
+
+
+def test_a_stop_during_the_comparisons_artifacts_shows_what_was_saved(tmp_path, capsys, monkeypatch):
+    from teleop_mj import runner
+
+    def stop(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "write_compare_artifacts", stop)
+    out = tmp_path / "c"
+    code, stdout, err = run_cli(capsys, "compare", "--controllers", "endob,baseline", "--duration", "0.2",
+                                "--out", str(out), *NO_ARTIFACTS)
+    assert code == 130 and "interrupted by SIGINT" in err and "Traceback" not in err
+    assert "| metric | unit | endob | baseline |" in stdout and f"results: {out}" in stdout
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["artifacts"] == {"interrupted": "SIGINT"} and set(comp["status"].values()) == {"ok"}
 
 
 def test_scenarios_lists_presets_and_keys(capsys):

@@ -65,11 +65,23 @@ def test_when_the_final_move_fails_the_results_are_kept_and_shown(tmp_path, caps
     assert code == 5
     [kept] = [p for p in tmp_path.iterdir() if p.name.startswith(".r.partial-")]
     line = one_line_error(err)
-    assert f"could not move the results into {out}" in line and str(kept) in line and "Device or resource busy" in line
+    assert line == f"teleop-mj: error: could not move the results into {out} (Device or resource busy): they are kept in {kept}"
     assert "| e_P_max_steady |" in stdout and f"results: {kept}" in stdout  # the table is still shown
     assert json.loads((kept / "summary.json").read_text())["status"] == "ok"
     assert (kept / "timeseries.npz").exists() and not out.exists()
     assert not (tmp_path / ".r.lock").exists()
+
+
+def test_a_comparison_whose_move_fails_is_kept_and_shown(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "c"
+    _busy_renames(monkeypatch, lambda src, dst: dst == out.resolve())
+    code = main(["compare", "--controllers", "endob,baseline", "--out", str(out), "--duration", "0.1",
+                 "--no-video", "--no-rerun", "--no-figures"])
+    stdout, err = capsys.readouterr()
+    [kept] = [p for p in tmp_path.iterdir() if p.name.startswith(".c.partial-")]
+    assert code == 5 and str(kept) in one_line_error(err.splitlines()[-1])  # after each run's "done in"
+    assert "| metric | unit | endob | baseline |" in stdout and f"results: {kept}" in stdout
+    assert (kept / "comparison.json").exists() and (kept / "endob" / "summary.json").exists()
 
 
 def test_a_failed_replacement_keeps_both_the_old_and_the_new_results(tmp_path, capsys, monkeypatch):

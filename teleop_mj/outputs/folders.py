@@ -227,7 +227,7 @@ class Staging:
                 self._commit()
             except OSError as err:  # never delete a finished run: leave it where it is and say so
                 self.where = self.tmp
-                raise ResultsNotPlaced(self.given, self.tmp, f"{type(err).__name__}: {err}") from err
+                raise ResultsNotPlaced(self.given, self.tmp, err.strerror or str(err)) from err
             self.where = self.out
             return False  # an exception (an interruption) still propagates, after what was saved is in place
         finally:
