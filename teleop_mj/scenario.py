@@ -176,8 +176,8 @@ def load(spec: str) -> Scenario:
     if not isinstance(base, str):
         raise ValueError(f"scenario file {spec!r}: preset must be a string, one of {', '.join(PRESETS)}")
     if base not in PRESETS:
-        raise ValueError(f"scenario file {spec!r}: preset = {base!r} is not a preset: choose one of"
-                         f" {', '.join(PRESETS)} (or leave `preset` out to start from lift)")
+        raise ValueError(f"scenario file {spec!r}: unknown scenario preset {base!r} (its `preset` key): choose one"
+                         f" of {', '.join(PRESETS)}, or leave `preset` out to start from lift")
     overrides: dict[str, Any] = {}
     for section, table in data.items():
         if not isinstance(table, dict):

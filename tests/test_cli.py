@@ -132,7 +132,7 @@ def test_an_unknown_preset_in_a_toml_file_says_so(tmp_path, capsys):
     f.write_text('preset = "moon"\n')
     code, _, err = run_cli(capsys, "run", "--scenario", str(f), *SHORT)
     line = one_line_error(err)
-    assert code == 2 and f"scenario file {str(f)!r}: preset = 'moon' is not a preset: choose one of lift," in line
+    assert code == 2 and f"scenario file {str(f)!r}: unknown scenario preset 'moon' (its `preset` key): choose one of lift," in line
     assert "give a .toml file" not in line
 
 
