@@ -8,6 +8,8 @@ Gymnasium is installed (teleop_mj.envs).
 
 from importlib import import_module
 
+__version__ = "0.1.0"  # keep equal to pyproject.toml's [project] version (a test checks)
+
 from teleop_mj import envs as _envs  # noqa: F401
 
 _API = ("Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets", "simulate")
