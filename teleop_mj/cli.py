@@ -26,6 +26,7 @@ from pathlib import Path
 
 from teleop_mj import __version__, scenario as scenario_mod
 from teleop_mj.outputs.artifacts import Artifacts
+from teleop_mj.control import registry
 from teleop_mj.control.controller import METHODS
 from teleop_mj.errors import Interrupted, ResultsNotPlaced, VideoError, clear_stop, request_stop, stop_requested
 from teleop_mj.outputs.folders import OutputError, check_out
@@ -129,15 +130,22 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="teleop-mj", description="MuJoCo bilateral teleoperation lift robot: ENDOB + continuous TSM")
     parser.add_argument("--version", action="version", version=f"teleop-mj {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate one scenario with one controller")
     _scenario_options(run)
-    run.add_argument("--controller", default="endob", choices=list(METHODS), help="bilateral controller (default endob)")
+    run.add_argument("--controller", default="endob", metavar="NAME|SPEC",
+                     help="bilateral controller (default endob): a built-in name, an installed plugin, module:factory or"
+                          " file.py:factory (see `teleop-mj controllers`)")
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario and tabulate their metrics")
     _scenario_options(cmp_)
     cmp_.add_argument("--controllers", default=",".join(METHODS), metavar="A,B,...",
-                      help=f"comma-separated controllers (default {','.join(METHODS)})")
+                      help=f"comma-separated controllers, built-in or your own (default {','.join(METHODS)})")
     sub.add_parser("scenarios", help="list the presets and every settable key with unit and default")
+    sub.add_parser("controllers", help="list every controller with one line on what it is, and installed plugins")
+    from teleop_mj.analysis import command as transparency_command
+
+    transparency_command.add_parser(sub)
     return parser
 
 
@@ -157,6 +165,14 @@ def resolve_scenario(args) -> scenario_mod.Scenario:
     if args.dt is not None:
         overrides["sim.dt"] = args.dt
     return sc.replace(overrides)
+
+
+def _label(controller: str) -> str:
+    """A controller as a folder name: a plugin spec like path/to/file.py:factory becomes file-factory."""
+    if ":" not in controller:
+        return controller
+    where, _, attr = controller.rpartition(":")
+    return f"{Path(where).stem or where.rsplit('.', 1)[-1]}-{attr}"
 
 
 def _default_out(scenario_name: str, what: str) -> Path:
@@ -191,7 +207,8 @@ def cmd_run(args, argv) -> int:
     from teleop_mj import runner
 
     sc = resolve_scenario(args)
-    out = args.out or _default_out(sc.name, args.controller)
+    registry.check(args.controller, sc, seed=args.seed)
+    out = args.out or _default_out(sc.name, _label(args.controller))
     check_out(out, force=args.force)
     art = dataclasses.replace(resolve_artifacts(args), show_progress=progress_wanted(args.quiet))
     show = progress_wanted(args.quiet) and sc.sim.duration >= 2.0
@@ -208,9 +225,10 @@ def cmd_compare(args, argv) -> int:
 
     sc = resolve_scenario(args)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in METHODS]
-    if bad or not controllers:
-        raise ValueError(f"--controllers {args.controllers!r}: each must be one of {', '.join(METHODS)}")
+    if not controllers:
+        raise ValueError(f"--controllers {args.controllers!r}: name at least one (see `teleop-mj controllers`)")
+    for c in controllers:
+        registry.check(c, sc, seed=args.seed)
     if len(set(controllers)) != len(controllers):
         raise ValueError(f"--controllers {args.controllers!r}: each controller once")
     out = args.out or _default_out(sc.name, "compare")
@@ -257,7 +275,7 @@ def _exit_for(summaries: list[dict]) -> int:
         if s["status"] == "ok":
             continue
         print(f"teleop-mj: {s['controller']}: {s['message']}; partial results saved", file=sys.stderr)
-        if s["status"] == "diverged":
+        if s["status"] in ("diverged", "failed"):
             code = code or EXIT_DIVERGED
         else:
             code = EXIT_INTERRUPTED.get(s["stop_signal"], 130)
@@ -269,17 +287,27 @@ def main(argv: list[str] | None = None) -> int:
     clear_stop()
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, request_stop) if main_thread else None
+    debug = "--debug" in argv[:1]
     try:
         args = build_parser().parse_args(argv)
+        debug = args.debug
         if args.command == "scenarios":
             print(scenario_mod.describe())
             return EXIT_OK
+        if args.command == "controllers":
+            print(registry.describe())
+            return EXIT_OK
         _import_mujoco()
-        code = {"run": cmd_run, "compare": cmd_compare}[args.command](args, argv)
+        from teleop_mj.analysis import command as transparency_command
+
+        commands = {"run": cmd_run, "compare": cmd_compare, "transparency": transparency_command.run}
+        code = commands[args.command](args, argv)
         if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
             return EXIT_INTERRUPTED.get(stop_requested(), 130)
         return code
     except (BadInput, ValueError) as exc:
+        if debug:
+            raise
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except VideoError as exc:
