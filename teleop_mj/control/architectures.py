@@ -86,7 +86,7 @@ class ArchGains:
     C_3: float = 1.0  # -: 4ch weight of the remote hand force at the slave (1 - C_3 on the local f_e)
     z: float = 0.0  # -: 4ch scale of the Z_m, Z_s (remote acceleration) terms (0: dropped, see the module notes)
     a_filter: float = 2e-3  # s: 4ch time constant of the low-pass on the remote accelerations
-    b: float = 200.0  # N s/m (master side): wave impedance
+    b: float = 500.0  # N s/m (master side): wave impedance, ~ the slave PD's damping beta D_s / alpha = 480
     dv_max: float = 0.05  # m/s (master side): TDPA admittance controller's largest velocity correction
 
     def __post_init__(self):
@@ -304,7 +304,12 @@ class WaveMaster(_Half):
 
 
 class WaveSlave(_Half):
-    """wave slave: sends w = u - sqrt(2 / b) beta f_e; PD-tracks the integral of v_sd over alpha."""
+    """wave slave: its controller force F_s (PD on the integrated command, plus k_ff f_e) is the load the
+    channel moves; sends w = u - sqrt(2 / b) F_s and tracks v_sd = (sqrt(2 b) u - F_s) / b.
+
+    F_s depends on v_sd through the PD's damping: the pair is solved in closed form (Niemeyer and Slotine's
+    slave), which also terminates the channel in the PD's damping (b ~ beta D_s / alpha reflects little).
+    """
 
     PAYLOAD = ("w",)
     LOG = ("F_c_s",)
@@ -317,18 +322,22 @@ class WaveSlave(_Half):
         self.x_sd = 0.0  # m (channel units): the integrated velocity command
 
     def send(self, local) -> tuple:
-        self.F_s = self.beta * local.f
-        self.v_sd, self.w = slave_end(self.u_held, self.F_s, self.g.b)
+        a, be, g, b = self.alpha, self.beta, self.g, self.g.b
+        r = math.sqrt(2.0 * b)
+        e_x = self.x_sd / a - self.l * local.q
+        rest = g.K_s * e_x + g.D_s * (r * self.u_held / (a * b) - self.l * local.dq) + g.k_ff * local.f
+        self.F_s = be * rest / (1.0 + be * g.D_s / (a * b))
+        self.v_sd, self.w = slave_end(self.u_held, self.F_s, b)
         return (self.w,)
 
     def port(self, local, remote):
         return (0.5 * self.w * self.w, 0.5 * self.u_held * self.u_held, self.F_s, -self.v_sd)
 
     def step(self, local, remote, pc: float = 0.0) -> float:
-        v_cmd = self.v_sd - pc * self.F_s
-        self.x_sd += v_cmd * self.T
         a, g = self.alpha, self.g
+        v_cmd = self.v_sd - pc * self.F_s
         self.F_c = g.K_s * (self.x_sd / a - self.l * local.q) + g.D_s * (v_cmd / a - self.l * local.dq)
+        self.x_sd += v_cmd * self.T
         if remote is not None:
             self.u_held = remote[0]
         return self._torque(local, self.F_c + g.k_ff * local.f)
