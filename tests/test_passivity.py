@@ -1,0 +1,180 @@
+"""TDPA: passivity observer + controller on synthetic ports (closed forms), the wrapper, and the whole rig."""
+
+import numpy as np
+import pytest
+
+from teleop_mj.control.architectures import ArchGains, make_sites
+from teleop_mj.control.sites import LocalReading, TwoSites
+from teleop_mj.network.channel import Link
+from teleop_mj.network.passivity import TDPA, PassivityPort, split
+from teleop_mj.params import Nominal
+from teleop_mj.scenario import preset
+from teleop_mj.sim import simulate
+
+T = 1e-3
+
+
+def test_observer_idle_while_the_other_side_supplies_enough():
+    """Output at 2 W, the other side reports 3 W of input: W grows by 1 W x T a step, nothing acts."""
+    port = PassivityPort("impedance", period=T)
+    for k in range(100):
+        a = port.step(0.0, 2.0, -2.0, 1.0, E_in_there=3.0 * k * T)
+        assert a == 0.0
+        assert port.W == pytest.approx(3.0 * k * T - 2.0 * k * T)
+    assert port.E_out == pytest.approx(200 * T)
+
+
+@pytest.mark.parametrize("v", [0.5, -2.0])
+def test_impedance_controller_dissipates_exactly_the_deficit(v):
+    """Constant output p = 4 W into a side that supplies nothing: from step 1 on, each step's damping
+    a = p / v^2 dissipates the previous step's output exactly (W after the controller stays 0)."""
+    p = 4.0
+    port = PassivityPort("impedance", period=T)
+    damping = [port.step(0.0, p, -p / v, v, 0.0) for _ in range(50)]
+    assert damping[0] == 0.0
+    assert damping[1:] == pytest.approx([p / v**2] * 49, rel=1e-9)
+    assert port.W == pytest.approx(0.0, abs=1e-15)
+    assert port.E_pc == pytest.approx(49 * p * T)
+    assert port.E_out == pytest.approx(50 * p * T)
+
+
+def test_damping_limit_leaves_the_rest_of_the_deficit():
+    """With a <= a_max < p / v^2 the controller dissipates a_max v^2 T a step; W falls by (p - a_max v^2) T."""
+    p, v, a_max = 4.0, 1.0, 1.5
+    port = PassivityPort("impedance", period=T, a_max=a_max)
+    for k in range(20):
+        port.step(0.0, p, -p, v, 0.0)
+    # after step k = 19: E_out = 20 p T, E_pc = 19 a_max T
+    assert port.W == pytest.approx(-(20 * p - 19 * a_max) * T + p * T)
+    assert port.damping == a_max
+
+
+def test_admittance_controller_acts_on_the_force():
+    """Admittance type: v <- v + c F with c = -W / (T F^2), capped so |c F| <= dv_max."""
+    p, F = 4.0, 8.0
+    port = PassivityPort("admittance", period=T)
+    port.step(0.0, p, F, -p / F, 0.0)
+    c = port.step(0.0, p, F, -p / F, 0.0)
+    assert c == pytest.approx(p / F**2)
+    capped = PassivityPort("admittance", period=T, dv_max=0.1)
+    capped.step(0.0, p, F, -p / F, 0.0)
+    assert capped.step(0.0, p, F, -p / F, 0.0) == pytest.approx(0.1 / F)
+
+
+def test_no_velocity_no_damping():
+    port = PassivityPort("impedance", period=T)
+    port.step(0.0, 1.0, 1.0, 0.0, 0.0)
+    assert port.step(0.0, 0.0, 1.0, 0.0, 0.0) == 0.0  # deficit, but v = 0: cannot dissipate
+    assert port.W < 0
+
+
+def test_split():
+    assert split(2.0, 3.0) == (6.0, 0.0, 2.0, 3.0)
+    assert split(2.0, -3.0) == (0.0, 6.0, 2.0, -3.0)
+
+
+class _Half:
+    side, PAYLOAD, PORT_KIND = "master", ("x",), "impedance"
+
+    def reset(self):
+        self.saturated = 0.0
+
+    def send(self, local):
+        return (1.0,)
+
+    def port(self, local, remote):
+        return split(2.0, local.dq)  # 2 N against the velocity: input when dq > 0
+
+    def step(self, local, remote, pc=0.0):
+        self.pc = pc
+        return 0.0
+
+
+def test_wrapper_sends_its_input_energy_one_step_late():
+    h = TDPA(_Half(), period=T)
+    assert h.PAYLOAD == ("x", "E_in_m")
+    assert h.LOG == ("E_in_m", "E_out_m", "damping_m")
+    loc = LocalReading(dq=0.5)
+    assert h.send(loc) == (1.0, 0.0)
+    h.step(loc, None)
+    assert h.send(loc) == (1.0, pytest.approx(1.0 * T))  # E_in up to the previous step
+    assert h.log_values() == (pytest.approx(T), 0.0, 0.0)
+
+
+def test_no_port_refused():
+    class NoPort:
+        side, PAYLOAD = "master", ()
+
+    with pytest.raises(ValueError, match="passivity.tdpa"):
+        TDPA(NoPort(), period=T)
+
+
+@pytest.mark.parametrize("method", ["endob", "ndob", "baseline"])
+def test_factory_refuses_tdpa_for_the_papers_methods(method):
+    with pytest.raises(ValueError, match="passivity.tdpa"):
+        make_sites(method, l_m=0.5, l_s=0.5, alpha=0.2, beta=0.04, period=1e-4, tau_max=500.0,
+                   nominal=Nominal(), tdpa=True)
+
+
+# ---------------------------------------------------------------- the whole rig
+
+
+class Recorder:
+    """TwoSites that keeps every step's network row (what the lead's loop will log)."""
+
+    def __init__(self, sites):
+        self.sites, self.name, self.rows = sites, sites.name, []
+
+    def reset(self):
+        self.sites.reset()
+        self.rows = []
+
+    def step(self, m):
+        out = self.sites.step(m)
+        self.rows.append(self.sites.network_row())
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.sites, name)
+
+    def column(self, name):
+        return np.array([r[self.sites.NETWORK_COLUMNS.index(name)] for r in self.rows])
+
+
+def rig(name, *, round_trip, tdpa, duration):
+    sc = preset("lift").replace({"sim.duration": duration})
+    T = sc.sim.dt * sc.sim.steps_per_control
+    m, s = make_sites(name, ArchGains(), l_m=0.5, l_s=0.5, alpha=sc.teleop.alpha, beta=sc.teleop.beta, period=T,
+                      tau_max=sc.teleop.tau_max, nominal=sc.nominal, tdpa=tdpa)
+    link = lambda: Link(delay=round_trip / 2, jitter=0.0, loss=0.0, every=1, period=T)  # noqa: E731
+    rec = Recorder(TwoSites(m, s, forward=link(), backward=link(), name=name))
+    return simulate(sc, rec), rec
+
+
+@pytest.mark.parametrize("name", ["pf", "pp", "wave"])
+def test_zero_delay_tdpa_never_acts(name):
+    """A zero-delay link carrying a power pair is lossless step by step: E_net = 0 exactly (pp, pf), no damping.
+    The wave loop holds one step of waves in transit at zero link delay (its one-step delay): E_net >= 0."""
+    result, rec = rig(name, round_trip=0.0, tdpa=True, duration=2.0)
+    assert result.status == "ok"
+    E_net = rec.column("E_net")
+    assert np.all(E_net == 0.0) if name != "wave" else (np.all(E_net >= 0.0) and E_net.max() > 0.0)
+    assert np.all(rec.column("damping_m") == 0.0) and np.all(rec.column("damping_s") == 0.0)
+    assert rec.column("E_in_m")[-1] > 0.01  # the ports did exchange energy
+    if name == "pf":
+        plain, _ = rig(name, round_trip=0.0, tdpa=False, duration=2.0)
+        for sig in ("s_m", "s_s", "f_h", "f_e", "tau_m", "tau_s"):
+            assert np.array_equal(plain[sig], result[sig])
+
+
+def test_long_delay_tdpa_keeps_the_channel_passive():
+    """pp at 100 ms round trip: the plain coupling's channel generates energy (E_net < 0); with TDPA the
+    observers' balance stays >= 0 but for steps where the port barely moves (v ~ 0) or the damping limit
+    binds, which leave a residual four orders of magnitude smaller."""
+    plain, rec = rig("pp", round_trip=0.1, tdpa=False, duration=3.0)
+    assert rec.column("E_net").min() < -0.1
+    assert np.all(rec.column("damping_m") == 0.0)
+    passive, rec = rig("pp", round_trip=0.1, tdpa=True, duration=3.0)
+    assert passive.status == "ok"
+    assert rec.column("E_net").min() > -1e-4
+    assert (rec.column("damping_m") > 0).any() and (rec.column("damping_s") > 0).any()
