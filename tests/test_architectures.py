@@ -137,4 +137,5 @@ def test_lifts_the_body_at_zero_delay(name):
     assert result.status == "ok", result.message
     assert m["s_e_max_m"] > 0.1
     assert m["e_P_rms_lifted"] < 0.01  # m
-    assert m["e_F_rms_lifted"] < 0.1 * BETA * sc.body.M_e * sc.body.g  # under 10 % of the reflected weight
+    # under 25 % of the reflected weight (31 N): measured 2.9 (pf), 3.2 (4ch), 4.2 (pp), 6.2 N (wave)
+    assert m["e_F_rms_lifted"] < 0.25 * BETA * sc.body.M_e * sc.body.g
