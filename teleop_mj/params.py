@@ -301,7 +301,37 @@ class Passivity(Validated):
     tdpa: bool = param(False, "-", "passivity observers and controllers at both ports of the channel")
 
 
+@dataclass(frozen=True)
+class Coupling(Validated):
+    """Gains of the classic architectures pp, pf, 4ch, wave (teleop_mj.control.architectures), tip coordinates.
+
+    Defaults for the nominal levers (tip masses a_mn / l_m^2 = 20 kg, a_sn / l_s^2 = 40 kg) at 1e-4 s.
+    """
+
+    SECTION = "coupling"
+    K_s: float = param(36000.0, "N/m", "slave PD stiffness: m_s w^2, w = 30 rad/s", ">=0")
+    D_s: float = param(2400.0, "N s/m", "slave PD damping: 2 m_s w (critical)", ">=0")
+    K_m: float = param(18000.0, "N/m", "4ch master PD stiffness C_m: m_m w^2", ">=0")
+    D_m: float = param(1200.0, "N s/m", "4ch master PD damping: 2 m_m w", ">=0")
+    B_m: float = param(150.0, "N s/m", "master local damper (about critical for the operator's hand mode)", ">=0")
+    k_ff: float = param(1.0, "-", "fraction of the slave's measured f_e fed forward (pf, wave)", ">=0")
+    C_2: float = param(1.0, "-", "4ch weight of the remote f_e at the master (C_6 = C_2 - 1)", ">=0")
+    C_3: float = param(1.0, "-", "4ch weight of the remote hand force at the slave (C_5 = C_3 - 1)", ">=0")
+    z: float = param(0.0, "-", "4ch scale of the remote-acceleration terms Z_m, Z_s (0: dropped)", ">=0")
+    a_filter: float = param(2e-3, "s", "4ch low-pass time constant on the remote accelerations", ">=0")
+    dv_max: float = param(0.05, "m/s", "TDPA admittance controller's largest velocity correction (master scale)",
+                          ">=0")
+
+
+@dataclass(frozen=True)
+class Wave(Validated):
+    """Wave variables (Niemeyer and Slotine) of the `wave` architecture (teleop_mj.network.wave)."""
+
+    SECTION = "wave"
+    b: float = param(500.0, "N s/m", "wave impedance b (master scale), about the slave PD's beta D_s / alpha", ">0")
+
+
 SECTIONS: dict[str, type] = {
     cls.SECTION: cls for cls in (Sim, Teleop, Operator, Body, Contact, Plant, Nominal, TSM, Observer, Sensors,
-                                 Channel, Passivity)
+                                 Channel, Passivity, Coupling, Wave)
 }

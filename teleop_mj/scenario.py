@@ -41,6 +41,8 @@ class Scenario:
     sensors: P.Sensors = P.Sensors()
     channel: P.Channel = P.Channel()
     passivity: P.Passivity = P.Passivity()
+    coupling: P.Coupling = P.Coupling()
+    wave: P.Wave = P.Wave()
 
     def __post_init__(self) -> None:
         """Rules across sections: observers that fit the control period, a floor MuJoCo does not clamp."""

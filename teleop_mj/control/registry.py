@@ -9,12 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 
+import dataclasses
+
 from teleop_mj.control import plugins
+from teleop_mj.control.architectures import ARCHITECTURES, ArchGains, make_sites
 from teleop_mj.control.controller import METHODS, make_controller
 from teleop_mj.control.sites import PaperSite, TwoSites
 from teleop_mj.network.channel import Link
 
-CONTROLLERS: dict[str, str] = dict(METHODS)
+CONTROLLERS: dict[str, str] = {**METHODS, **ARCHITECTURES}
+
+
+def gains(scenario) -> ArchGains:
+    """The classic architectures' gains from the scenario's [coupling] and [wave] sections."""
+    return ArchGains(**dataclasses.asdict(scenario.coupling), b=scenario.wave.b)
 
 
 def links(scenario, *, period: float, seed: int) -> tuple[Link, Link]:
@@ -71,7 +79,12 @@ def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int =
         return TwoSites(PaperSite("master", make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)),
                         PaperSite("slave", make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)),
                         forward=forward, backward=backward, name=name)
-    raise AssertionError(name)
+    # a classic architecture: two site halves, their ports watched by passivity observers (TDPA acts if asked)
+    master, slave = make_sites(name, gains(scenario), l_m=l_m, l_s=l_s, alpha=scenario.teleop.alpha,
+                               beta=scenario.teleop.beta, period=dt, tau_max=scenario.teleop.tau_max,
+                               nominal=scenario.nominal, tdpa=scenario.passivity.tdpa)
+    forward, backward = links(scenario, period=dt, seed=seed)
+    return TwoSites(master, slave, forward=forward, backward=backward, name=name)
 
 
 def check(name: str, scenario, *, seed: int = 0) -> None:
