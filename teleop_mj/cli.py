@@ -95,6 +95,8 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=_positive_float("--fps"), default=30.0, help="video frames per second (default 30)")
     p.add_argument("--width", type=int, default=640, help="video width in pixels, a multiple of 16 (default 640)")
     p.add_argument("--height", type=int, default=480, help="video height in pixels, a multiple of 16 (default 480)")
+    p.add_argument("--quality", default="fast", help="video look: fast (no shadows, reflections or anti-aliasing;"
+                   " ~6x quicker on a CPU) or full (the scene as written) (default fast)")
     p.add_argument("--log-hz", type=_positive_float("--log-hz"), default=1000.0,
                    help="Rerun signal rate: samples decimated to at most this many per second (default 1000)")
     p.add_argument("--spawn", action="store_true", help="also stream the recording to a new Rerun viewer")
@@ -122,7 +124,8 @@ def resolve_artifacts(args) -> Artifacts:
         raise BadInput("--video and --no-video contradict each other: give one")
     return Artifacts(figures=not args.no_figures, rerun=not args.no_rerun, video=not args.no_video,
                      video_required=args.video, camera=args.camera, width=args.width, height=args.height,
-                     fps=args.fps, log_hz=args.log_hz, spawn=args.spawn, connect=args.connect).checked(_gl_error)
+                     fps=args.fps, quality=args.quality, log_hz=args.log_hz, spawn=args.spawn,
+                     connect=args.connect).checked(_gl_error)
 
 
 def resolve_scenario(args) -> scenario_mod.Scenario:

@@ -90,6 +90,7 @@ def test_info(movie, backend):
     _, info, _ = movie
     assert info["frames"] == round(1.0 * FPS)
     assert (info["width"], info["height"], info["fps"], info["camera"]) == (W, H, FPS, "rig")
+    assert info["quality"] == "fast"  # the default look
     assert info["backend"] == backend
     assert info["render_s"] > 0
 
@@ -222,3 +223,73 @@ def test_render_video_checks_options_first(run, tmp_path, opts):
     with pytest.raises(ValueError):
         video.render_video(run, tmp_path / "bad.mp4", **kw)
     assert not (tmp_path / "bad.mp4").exists()
+
+
+# ----------------------------------------------------------------------------- looks (--quality)
+
+
+@pytest.fixture(scope="module")
+def looks(backend, run):
+    """Uncompressed frames without overlay at t = 0 and 0.9 s, one array per look."""
+    return {q: video.render_frames(run, [0.0, 0.9], width=W, height=H, overlay=False, quality=q)
+            for q in video.QUALITIES}
+
+
+@pytest.mark.parametrize("bad", ["best", "FAST", "", None, 1])
+def test_bad_quality_refused_in_one_line(model, bad):
+    with pytest.raises(ValueError, match=r"^quality .* is not one of fast, full: use fast \(.*\) or full \(") as e:
+        video.check_video_options(width=640, height=480, fps=30.0, camera="rig", quality=bad, model=model)
+    assert "\n" not in str(e.value)
+
+
+def test_render_video_checks_quality_first(run, tmp_path):
+    with pytest.raises(ValueError, match="quality 'best'"):
+        video.render_video(run, tmp_path / "bad.mp4", width=W, height=H, fps=FPS, quality="best")
+    assert not (tmp_path / "bad.mp4").exists()
+
+
+def test_cli_bad_quality_exits_2_with_one_line(tmp_path, capsys):
+    from teleop_mj.cli import main
+
+    code = main(["run", "--duration", "0.3", "--quiet", "--no-rerun", "--no-figures", "--quality", "best",
+                 "--out", str(tmp_path / "x")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1
+    assert lines[0].startswith("teleop-mj: error: quality 'best' is not one of fast, full")
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("quality, shadows, offsamples", [("fast", 0, 0), ("full", 1, 4)])
+def test_look_sets_renderer(backend, quality, shadows, offsamples):
+    with video._Scene("rig", W, H, quality=quality) as scene:
+        flags = scene.renderer.scene.flags
+        assert flags[video.mujoco.mjtRndFlag.mjRND_SHADOW] == shadows
+        assert flags[video.mujoco.mjtRndFlag.mjRND_REFLECTION] == shadows
+        assert flags[video.mujoco.mjtRndFlag.mjRND_SKYBOX] == 1  # kept in both looks
+        assert scene.model.vis.quality.offsamples == offsamples
+    assert video._load_model().vis.quality.offsamples == 4  # full is the scene file's own
+
+
+@pytest.mark.parametrize("quality", list(video.QUALITIES))
+def test_both_looks_show_the_rig(looks, quality):
+    frames = looks[quality]
+    assert frames.shape == (2, H, W, 3) and frames.dtype == np.uint8
+    f = frames[0]
+    blue, orange = _blue(f), _orange(f)
+    assert blue.sum() > 50 and orange.sum() > 10
+    assert np.nonzero(blue)[1].mean() < W / 2 < np.nonzero(orange)[1].mean()
+    diff = np.abs(frames[0].astype(int) - frames[1].astype(int)).max(-1)
+    assert (diff > 30).sum() > 50  # the levers' motion shows
+
+
+def test_fast_differs_from_full(looks):
+    # shadows and the floor's reflection change the floor and the shading everywhere (~15 grey levels
+    # on average); anti-aliasing alone changes only edges (~0.5)
+    for fast, full in zip(looks["fast"], looks["full"]):
+        assert np.abs(fast.astype(int) - full.astype(int)).mean() > 5
+
+
+def test_quality_in_side_by_side(backend, run, tmp_path):
+    info = video.render_side_by_side({"a": run, "b": run}, tmp_path / "q.mp4", width=64, height=48, fps=5.0,
+                                     quality="full")
+    assert info["quality"] == "full" and info["frames"] == 5

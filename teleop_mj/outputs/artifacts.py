@@ -31,6 +31,7 @@ class Artifacts:
     width: int = 640
     height: int = 480
     fps: float = 30.0
+    quality: str = "fast"  # the video's look: fast or full (teleop_mj.outputs.video.QUALITIES)
     log_hz: float = 1000.0
     spawn: bool = False
     connect: str | None = None
@@ -53,7 +54,8 @@ class Artifacts:
             return self
         from teleop_mj.outputs import video
 
-        video.check_video_options(width=self.width, height=self.height, fps=self.fps, camera=self.camera)
+        video.check_video_options(width=self.width, height=self.height, fps=self.fps, camera=self.camera,
+                                  quality=self.quality)
         try:
             if gl_error:
                 raise VideoError(gl_error)
@@ -129,7 +131,7 @@ def _video(folder: Path, what, art: Artifacts, compare: bool) -> dict:
             bar(frac)
 
     info = render(what, folder / "video.mp4", camera=art.camera, width=art.width, height=art.height, fps=art.fps,
-                  progress=progress)
+                  quality=art.quality, progress=progress)
     return {"file": "video.mp4", **info}
 
 

@@ -5,6 +5,14 @@ each frame time k/fps, then mj_kinematics + mj_camlight and one render); nothing
 One ``mujoco.Renderer`` of exactly the frame (tile) size is reused for all frames; frames are
 piped to ffmpeg, which encodes in its own process while the next frame renders.
 
+Two looks (``quality``). On a CPU renderer (Mesa's llvmpipe) the scene's effects, not the encoder,
+set the speed: ``full`` is assets/scene.xml as written (shadow map of the key light, floor
+reflection, 4x multisampling); ``fast`` (the default) turns off shadows and reflections in the
+MjvScene and multisampling in the model's visual settings, at render time, and keeps the lights,
+skybox, haze and colours. Measured in one run by scripts/bench.py, fast renders ~6x more frames per
+second; what it loses is the depth cue of the shadows (the lifted body's shadow on the floor) and
+smooth edges.
+
 OpenGL backend (MuJoCo 4): ``mujoco.rendering.classic.gl_context`` reads MUJOCO_GL once, when
 ``import mujoco`` runs, and binds ``GLContext`` to that backend (unset -> GLFW, which needs a
 display). Setting MUJOCO_GL later changes nothing, and an unusable value can break ``import mujoco``
@@ -27,6 +35,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -162,6 +171,47 @@ def select_backend() -> str:
     raise err
 
 
+# ----------------------------------------------------------------------------- looks
+
+
+@dataclass(frozen=True)
+class Look:
+    """What a video's frames are drawn with; the rest is the scene file's (lights, skybox, colours)."""
+
+    shadows: bool
+    reflections: bool
+    offsamples: int | None  # multisampling of the offscreen buffer; None: the model's (4 in scene.xml)
+    what: str
+
+
+QUALITIES = {
+    "fast": Look(shadows=False, reflections=False, offsamples=0,
+                 what="no shadows, reflections or anti-aliasing, ~6x quicker"),
+    "full": Look(shadows=True, reflections=True, offsamples=None,
+                 what="the scene's shadows, reflections and 4x anti-aliasing"),
+}
+DEFAULT_QUALITY = "fast"
+
+
+def check_quality(quality) -> Look:
+    """The Look of a --quality value; ValueError (one line, naming the choices) for any other value."""
+    if isinstance(quality, str) and quality in QUALITIES:
+        return QUALITIES[quality]
+    choices = " or ".join(f"{k} ({v.what})" for k, v in QUALITIES.items())
+    raise ValueError(f"quality {quality!r} is not one of {', '.join(QUALITIES)}: use {choices}")
+
+
+def _apply_look_to_model(model, look: Look) -> None:
+    # read by MjrContext when the Renderer is made: set it before
+    if look.offsamples is not None:
+        model.vis.quality.offsamples = look.offsamples
+
+
+def _apply_look_to_scene(scene, look: Look) -> None:
+    scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = look.shadows
+    scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = look.reflections
+
+
 # ----------------------------------------------------------------------------- options
 
 
@@ -186,13 +236,15 @@ def _dimension(name: str, value, limit: int) -> None:
                          f" off{name}> in {scene_path().name}): use at most {suggestion}")
 
 
-def check_video_options(*, width: int, height: int, fps: float, camera: str, model=None) -> None:
+def check_video_options(*, width: int, height: int, fps: float, camera: str, quality: str = DEFAULT_QUALITY,
+                        model=None) -> None:
     """Raise ValueError (one line, saying what to use instead) for options render_video cannot honour.
 
     width, height: positive multiples of 16, at most the model's offscreen buffer
     (<visual><global offwidth/offheight>, 1920x1088 in assets/scene.xml); fps in (0, 240];
-    camera: one of the model's named cameras.
+    camera: one of the model's named cameras; quality: fast or full (QUALITIES).
     """
+    check_quality(quality)
     model = model if model is not None else _load_model()
     _dimension("width", width, int(model.vis.global_.offwidth))
     _dimension("height", height, int(model.vis.global_.offheight))
@@ -277,11 +329,13 @@ def _tile_size(n: int, width: int, height: int, max_width: int) -> tuple[int, in
 class _Scene:
     """One model + data + Renderer of a tile size, drawing recorded qpos rows from a camera."""
 
-    def __init__(self, camera: str, width: int, height: int, model=None):
+    def __init__(self, camera: str, width: int, height: int, model=None, quality: str = DEFAULT_QUALITY):
         self.model = m = model if model is not None else _load_model()
+        look = check_quality(quality)
         # an offscreen buffer of exactly the tile: on a CPU (llvmpipe) a 1920x1088 buffer
         # (the scene's default) renders a 640x480 frame ~1.6x slower
         m.vis.global_.offwidth, m.vis.global_.offheight = width, height
+        _apply_look_to_model(m, look)
         self.data = mujoco.MjData(m)
         self.adr = [int(m.jnt_qposadr[m.joint(j).id]) for j in JOINTS]
         self.camera = int(m.camera(camera).id)
@@ -290,6 +344,7 @@ class _Scene:
         except Exception as e:
             raise VideoError(f"cannot create a {width}x{height} MuJoCo renderer with MUJOCO_GL="
                              f"{os.environ.get('MUJOCO_GL', '')}: {type(e).__name__}: {e}") from e
+        _apply_look_to_scene(self.renderer.scene, look)  # mjv_updateScene leaves the flags alone
 
     def render(self, qpos: np.ndarray, out: np.ndarray) -> None:
         m, d = self.model, self.data
@@ -316,7 +371,7 @@ def _frame_times(results, fps: float) -> np.ndarray:
 
 
 def _frames(entries: list[tuple[str | None, object]], times: np.ndarray, *, camera: str, tile_w: int,
-            tile_h: int, overlay: bool, model=None):
+            tile_h: int, overlay: bool, model=None, quality: str = DEFAULT_QUALITY):
     """Yield one (tile_h, n * tile_w, 3) uint8 frame per time (the same array, overwritten)."""
     idx = [r.sample_at(times) for _, r in entries]
     qpos = [r.qpos(i) for (_, r), i in zip(entries, idx)]
@@ -324,7 +379,7 @@ def _frames(entries: list[tuple[str | None, object]], times: np.ndarray, *, came
     boxes = [_Overlay(ls, tile_w, tile_h) for ls in lines] if overlay else None
     frame = np.zeros((tile_h, len(entries) * tile_w, 3), np.uint8)
     tiles = [frame[:, j * tile_w:(j + 1) * tile_w] for j in range(len(entries))]
-    with _Scene(camera, tile_w, tile_h, model) as scene:
+    with _Scene(camera, tile_w, tile_h, model, quality) as scene:
         for k in range(len(times)):
             for j, tile in enumerate(tiles):
                 scene.render(qpos[j][k], tile)
@@ -334,19 +389,19 @@ def _frames(entries: list[tuple[str | None, object]], times: np.ndarray, *, came
 
 
 def render_frames(result, times, *, camera: str = "rig", width: int = 640, height: int = 480,
-                  overlay: bool = True, label: str | None = None) -> np.ndarray:
+                  overlay: bool = True, label: str | None = None, quality: str = DEFAULT_QUALITY) -> np.ndarray:
     """(n, height, width, 3) uint8 frames of ``result`` at ``times`` (s), e.g. for PNG snapshots."""
     model = _load_model()
-    check_video_options(width=width, height=height, fps=30.0, camera=camera, model=model)
+    check_video_options(width=width, height=height, fps=30.0, camera=camera, quality=quality, model=model)
     select_backend()
     times = np.atleast_1d(np.asarray(times, dtype=float))
     label = result.controller if label is None else label
     return np.stack([f.copy() for f in _frames([(label, result)], times, camera=camera, tile_w=width,
-                                               tile_h=height, overlay=overlay, model=model)])
+                                               tile_h=height, overlay=overlay, model=model, quality=quality)])
 
 
 def _encode(entries, path: Path, *, camera: str, tile_w: int, tile_h: int, fps: float, overlay: bool,
-            model, progress: Callable[[float], None] | None) -> dict:
+            model, quality: str, progress: Callable[[float], None] | None) -> dict:
     import imageio.v2 as imageio
 
     backend = select_backend()
@@ -362,7 +417,8 @@ def _encode(entries, path: Path, *, camera: str, tile_w: int, tile_h: int, fps: 
                                     ffmpeg_log_level="error",
                                     output_params=["-crf", str(CRF), "-preset", X264_PRESET,
                                                    "-movflags", "+faststart", "-f", "mp4"])
-        frames = _frames(entries, times, camera=camera, tile_w=tile_w, tile_h=tile_h, overlay=overlay, model=model)
+        frames = _frames(entries, times, camera=camera, tile_w=tile_w, tile_h=tile_h, overlay=overlay, model=model,
+                         quality=quality)
         try:
             tick = max(1, len(times) // 100)
             for frame in frames:
@@ -379,30 +435,32 @@ def _encode(entries, path: Path, *, camera: str, tile_w: int, tile_h: int, fps: 
             part.unlink()
     wall = time.perf_counter() - wall0
     return {"frames": n, "width": len(entries) * tile_w, "height": tile_h, "fps": float(fps), "camera": camera,
-            "backend": backend, "render_s": wall, "render_fps": n / wall if wall > 0 else math.inf}
+            "quality": quality, "backend": backend, "render_s": wall, "render_fps": n / wall if wall > 0 else math.inf}
 
 
 def render_video(result, path: Path, *, camera: str = "rig", width: int = 640, height: int = 480,
-                 fps: float = 30.0, overlay: bool = True,
+                 fps: float = 30.0, overlay: bool = True, quality: str = DEFAULT_QUALITY,
                  progress: Callable[[float], None] | None = None) -> dict:
     """Write an H.264 MP4 of ``result``: round(duration * fps) frames at t = k / fps, with an overlay of
-    t, f_h, f_e, e_P (and the controller). Returns {"frames", "width", "height", "fps", "camera",
-    "backend", "render_s" (wall time of render + encode), "render_fps"}."""
+    t, f_h, f_e, e_P (and the controller), in the look ``quality`` (QUALITIES). Returns {"frames",
+    "width", "height", "fps", "camera", "quality", "backend", "render_s" (wall time of render +
+    encode), "render_fps"}."""
     model = _load_model()
-    check_video_options(width=width, height=height, fps=fps, camera=camera, model=model)
+    check_video_options(width=width, height=height, fps=fps, camera=camera, quality=quality, model=model)
     return _encode([(result.controller, result)], path, camera=camera, tile_w=width, tile_h=height, fps=fps,
-                   overlay=overlay, model=model, progress=progress)
+                   overlay=overlay, model=model, quality=quality, progress=progress)
 
 
 def render_side_by_side(results: dict, path: Path, *, camera: str = "rig", width: int = 640, height: int = 480,
-                        fps: float = 30.0, progress: Callable[[float], None] | None = None) -> dict:
+                        fps: float = 30.0, quality: str = DEFAULT_QUALITY,
+                        progress: Callable[[float], None] | None = None) -> dict:
     """One MP4 with the runs of ``results`` ({label: Result}, e.g. one per controller) side by side,
     each tile width x height (scaled down, multiples of 16, so the total width fits the model's
     offscreen width, 1920) and labelled in its overlay. Frames span the longest run."""
     if not results:
         raise ValueError("render_side_by_side needs at least one result")
     model = _load_model()
-    check_video_options(width=width, height=height, fps=fps, camera=camera, model=model)
+    check_video_options(width=width, height=height, fps=fps, camera=camera, quality=quality, model=model)
     tile_w, tile_h = _tile_size(len(results), width, height, int(model.vis.global_.offwidth))
     return _encode(list(results.items()), path, camera=camera, tile_w=tile_w, tile_h=tile_h, fps=fps,
-                   overlay=True, model=model, progress=progress)
+                   overlay=True, model=model, quality=quality, progress=progress)
