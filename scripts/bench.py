@@ -1,6 +1,7 @@
 """Speed and memory of teleop_mj, as ratios measured in one run on the same model.
 
     python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json] [--no-artifacts] [--no-memory]
+                            [--video-only] [--video-seconds 3]
 
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
@@ -8,7 +9,9 @@ Measures (best of --repeats, to shrug off a shared machine's noise):
 * closed loop: one step of the full 10 s lift run (plant + controller + logging), from simulate();
 and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on that run:
 * recording:   write_recording's wall time as a fraction of the simulation's;
-* video:       frames per second of the whole video path (render + overlay + H.264 encode) at 640x480;
+* video:       frames per second of the whole video path (render + overlay + H.264 encode) at 640x480
+               from the rig camera, for both looks (--quality fast, the default, and full), alternated
+               in one run (best of --repeats each), and their ratio fast / full;
 * memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 1, 3 and 12 cycles
                (10, 30 and 120 s, logged at 1 kHz), and 3 cycles logged every step, each in a fresh process.
 """
@@ -55,7 +58,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the numbers to this file")
     ap.add_argument("--no-artifacts", dest="artifacts", action="store_false", help="skip recording and video")
     ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
+    ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
+    ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     args = ap.parse_args(argv)
+    if args.video_only:
+        out = video_fps(preset(args.scenario), args.controller, args.repeats, args.video_seconds)
+        _report(out, args.json)
+        return 0
 
     sc = preset(args.scenario)
     plant = LiftPlant(sc)
@@ -82,14 +91,12 @@ def main(argv=None) -> int:
     if args.artifacts:
         import tempfile
 
-        from teleop_mj.outputs import recording, video
+        from teleop_mj.outputs import recording
 
         with tempfile.TemporaryDirectory() as tmp:
             rec = recording.write_recording(r, Path(tmp) / "recording.rrd")
             out["recording_over_sim"] = rec["wall_s"] / r.wall_s
-            short = simulate(sc.replace({"sim.duration": 3.0}), args.controller)
-            vid = video.render_video(short, Path(tmp) / "video.mp4")
-            out["video_fps_640x480"] = vid["render_fps"]
+        out.update(video_fps(sc, args.controller, args.repeats, args.video_seconds))
     if args.memory:
         for cycles in (1, 3, 12):
             out[f"peak_rss_MB_lift_cycles_{cycles}"] = _peak_rss_mb(cycles)
@@ -99,13 +106,38 @@ def main(argv=None) -> int:
     out["realtime_factor"] = sc.sim.duration / out["run_wall_s"]
     out.update(scenario=args.scenario, controller=args.controller, dt=sc.sim.dt, duration=sc.sim.duration,
                mujoco=mujoco.__version__, python=sys.version.split()[0])
+    _report(out, args.json)
+    return 0
+
+
+def video_fps(sc, controller: str, repeats: int, seconds: float) -> dict:
+    """Frames/s of render_video (render + overlay + H.264) at 640x480, rig camera, for each look.
+
+    The looks alternate, so on a shared machine both see the same load; the ratio is the figure to
+    compare across days."""
+    import tempfile
+
+    from teleop_mj.outputs import video
+
+    short = simulate(sc.replace({"sim.duration": seconds}), controller)
+    best = {q: 0.0 for q in video.QUALITIES}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            for q in best:
+                info = video.render_video(short, Path(tmp) / f"{q}.mp4", quality=q)
+                best[q] = max(best[q], info["render_fps"])
+    return {"video_fps_640x480": best[video.DEFAULT_QUALITY],  # the default look, as before
+            **{f"video_fps_640x480_{q}": v for q, v in best.items()},
+            "video_fast_over_full": best["fast"] / best["full"], "video_frames": int(round(seconds * 30))}
+
+
+def _report(out: dict, json_path: str | None) -> None:
     width = max(len(k) for k in out)
     for k, v in out.items():
         print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
-    if args.json:
-        with open(args.json, "w") as f:
+    if json_path:
+        with open(json_path, "w") as f:
             json.dump(out, f, indent=2)
-    return 0
 
 
 if __name__ == "__main__":
