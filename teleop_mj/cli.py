@@ -96,7 +96,7 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=int, default=640, help="video width in pixels, a multiple of 16 (default 640)")
     p.add_argument("--height", type=int, default=480, help="video height in pixels, a multiple of 16 (default 480)")
     p.add_argument("--quality", default="fast", help="video look: fast (no shadows, reflections or anti-aliasing;"
-                   " ~6x quicker on a CPU) or full (the scene as written) (default fast)")
+                   " ~4x quicker on a CPU) or full (the scene as written) (default fast)")
     p.add_argument("--log-hz", type=_positive_float("--log-hz"), default=1000.0,
                    help="Rerun signal rate: samples decimated to at most this many per second (default 1000)")
     p.add_argument("--spawn", action="store_true", help="also stream the recording to a new Rerun viewer")

@@ -293,3 +293,16 @@ def test_quality_in_side_by_side(backend, run, tmp_path):
     info = video.render_side_by_side({"a": run, "b": run}, tmp_path / "q.mp4", width=64, height=48, fps=5.0,
                                      quality="full")
     assert info["quality"] == "full" and info["frames"] == 5
+
+
+@pytest.mark.parametrize("argv, quality", [([], "fast"), (["--quality", "full"], "full")])
+def test_cli_quality_reaches_the_video(backend, tmp_path, capsys, argv, quality):
+    import json
+
+    from teleop_mj.cli import main
+
+    out = tmp_path / "r"
+    assert main(["run", "--duration", "0.2", "--quiet", "--no-rerun", "--no-figures", "--width", "64",
+                 "--height", "48", "--fps", "10", "--out", str(out), *argv]) == 0
+    video_info = json.loads((out / "summary.json").read_text())["artifacts"]["video"]
+    assert video_info["quality"] == quality and video_info["frames"] == 2

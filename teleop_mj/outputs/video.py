@@ -9,9 +9,11 @@ Two looks (``quality``). On a CPU renderer (Mesa's llvmpipe) the scene's effects
 set the speed: ``full`` is assets/scene.xml as written (shadow map of the key light, floor
 reflection, 4x multisampling); ``fast`` (the default) turns off shadows and reflections in the
 MjvScene and multisampling in the model's visual settings, at render time, and keeps the lights,
-skybox, haze and colours. Measured in one run by scripts/bench.py, fast renders ~6x more frames per
-second; what it loses is the depth cue of the shadows (the lifted body's shadow on the floor) and
-smooth edges.
+skybox, haze and colours. Multisampling is the largest cost on llvmpipe (4 samples a pixel), then
+the shadow pass. Measured in one run by scripts/bench.py, the whole fast path (render + overlay +
+encode) makes ~4x the frames per second of full (the render alone ~6x). What fast loses: the
+shadows' depth cue (the lifted body's shadow on the floor), the floor's faint reflection, a
+brighter floor (the shadow pass lights it more) and smooth edges.
 
 OpenGL backend (MuJoCo 4): ``mujoco.rendering.classic.gl_context`` reads MUJOCO_GL once, when
 ``import mujoco`` runs, and binds ``GLContext`` to that backend (unset -> GLFW, which needs a
@@ -186,7 +188,7 @@ class Look:
 
 QUALITIES = {
     "fast": Look(shadows=False, reflections=False, offsamples=0,
-                 what="no shadows, reflections or anti-aliasing, ~6x quicker"),
+                 what="no shadows, reflections or anti-aliasing, ~4x quicker"),
     "full": Look(shadows=True, reflections=True, offsamples=None,
                  what="the scene's shadows, reflections and 4x anti-aliasing"),
 }
