@@ -242,13 +242,60 @@ def make_figure(fname: str, results: dict, compare: bool) -> Figure:
     return fig
 
 
+NETWORK_FIGURE = "fig10_network.png"
+
+
+def network_figure(results: dict) -> Figure | None:
+    """Two-site runs: the channel's energy as its passivity observers see it (E_net >= 0: passive), the
+    passivity controllers' damping, and the age of the data each site holds. None if no run has a network."""
+    nets = {name: r for name, r in results.items() if r.network}
+    if not nets:
+        return None
+    colours = controller_colours(results)
+    fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_e, ax_d, ax_a = fig.subplots(3, 1, sharex=True)
+    for name, r in nets.items():
+        c = colours[name] if len(nets) > 1 else None
+        if "E_net" in r.signals:
+            ax_e.plot(r.t, r["E_net"], color=c or "k", lw=1.2, label=f"{name} E_net")
+            if len(nets) == 1:
+                for key, style in (("E_in_m", "-"), ("E_out_m", "--"), ("E_in_s", "-"), ("E_out_s", "--")):
+                    ax_e.plot(r.t, r[key], ls=style, lw=0.8, label=key)
+        for key, style in (("damping_m", "-"), ("damping_s", "--")):
+            if key in r.signals:
+                ax_d.plot(r.t, r[key], color=c, ls=style, lw=0.9, label=f"{name} {key}" if c else key)
+        for key, style in (("rx_age_m", "-"), ("rx_age_s", "--")):
+            ax_a.plot(r.t, r[key], color=c, ls=style, lw=0.9, label=f"{name} {key}" if c else key)
+    ax_e.axhline(0.0, color="0.5", lw=0.6)
+    ax_e.set_ylabel("energy [J]")
+    ax_e.set_title("Channel energy seen by the passivity observers (E_net >= 0: the channel stayed passive)")
+    ax_d.set_ylabel("damping [N s/m or -]")
+    ax_d.set_title("Passivity controllers (0: idle)")
+    ax_a.set_ylabel("age [s]")
+    ax_a.set_title("Age of the remote data each site holds")
+    ax_a.set_xlabel("t [s]")
+    for ax in (ax_e, ax_d, ax_a):
+        if ax.lines:
+            ax.legend(fontsize="x-small", ncol=3, loc="best")
+    first = next(iter(nets.values()))
+    ch = first.scenario.channel
+    fig.suptitle(f"Network  -  delay {ch.delay:g} s / {ch.back:g} s, jitter {ch.jitter:g} s, loss {ch.loss:g},"
+                 f" TDPA {'on' if first.scenario.passivity.tdpa else 'off'}  -  {' vs '.join(nets)}")
+    return fig
+
+
 def _write(results: dict, folder: Path, compare: bool) -> list[Path]:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     with matplotlib.rc_context(STYLE):
-        for fname in SPECS:
-            fig = make_figure(fname, results, compare)
+        figures = [(fname, lambda f=fname: make_figure(f, results, compare)) for fname in SPECS]
+        figures.append((NETWORK_FIGURE, lambda: network_figure(results)))
+        for fname, make in figures:
+            fig = make()
+            if fig is None:
+                continue
             path = folder / fname
             fig.savefig(path, dpi=DPI)
             fig.clear()

@@ -90,6 +90,12 @@ _FLAG_EVENTS = {
     "saturated": ("torque saturation", "on", "off", "WARN"),
 }
 
+# network events (two-site runs): a loss burst is this many consecutive lost packets or more; passivity-controller
+# activity closer than LOG_MERGE_S apart is one episode; at most MAX_NETWORK_EVENTS of each kind are logged
+LOSS_BURST = 3
+LOG_MERGE_S = 0.01
+MAX_NETWORK_EVENTS = 200
+
 _PLANE_HALF = 5.0  # m, half-extent drawn for an infinite MuJoCo plane (size 0)
 _PLANE_THICK = 0.001  # m, half-thickness of the box a plane is drawn as (top face at z = 0)
 
@@ -115,11 +121,12 @@ def write_recording(result, path: Path, *, log_hz: float = DEFAULT_LOG_HZ, spawn
 
     model = _load_model()
     rec = _new_stream(f"{result.scenario.name} / {result.controller}")
-    blueprint = _blueprint(_single_panels(), scene_name=f"Lift robot ({result.controller})",
+    blueprint = _blueprint(_single_panels(result), scene_name=f"Lift robot ({result.controller})",
                            events=["events/**"], model=model)
     with _Sinks(rec, path, spawn=spawn, connect=connect) as sinks:
         rec.send_blueprint(blueprint, make_active=True, make_default=True)
         _log_signals(rec, result, idx, prefix="")
+        _log_network(rec, result, idx)
         scene = _log_scene(rec, model, result, scene_stride)
         events = _log_events(rec, result, "events")
         rec.log("info", rr.TextDocument(_info_markdown(result, events), media_type="text/markdown"),
@@ -341,6 +348,7 @@ def run_events(result) -> list[tuple[float, str, str]]:
         events.append((float(m["lift_off_s"]), "lift-off (s_e above 1 mm)", "INFO"))
     if m.get("touch_down_s") is not None:
         events.append((float(m["touch_down_s"]), "touch-down (s_e below 1 mm)", "INFO"))
+    events += network_events(result)
     events.sort(key=lambda e: e[0])
     return events
 
@@ -491,8 +499,81 @@ def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
 # blueprints
 
 
-def _single_panels() -> list[tuple[str, list[str]]]:
-    return [(title, [SIGNAL_PATHS[s] for s in sigs]) for title, sigs in PANELS]
+def _single_panels(result=None) -> list[tuple[str, list[str]]]:
+    panels = [(title, [SIGNAL_PATHS[s] for s in sigs]) for title, sigs in PANELS]
+    if result is not None and result.network:
+        panels += network_panels(result)
+    return panels
+
+
+def network_panels(result) -> list[tuple[str, list[str]]]:
+    """Panels of a two-site run's network: the remote values as received, the data's age, the energies."""
+    names = set(result.network)
+    out = [("Received at the master / slave", [f"network/{n}" for n in result.network if n.endswith("_rx")
+                                               and not n.startswith("contact") and not n.startswith("E_in")]),
+           ("Age of the data held [s]", ["network/rx_age_m", "network/rx_age_s"])]
+    energy = [f"network/{n}" for n in ("E_net", "E_in_m", "E_out_m", "E_in_s", "E_out_s") if n in names]
+    if energy:
+        out.append(("Channel energy [J]", energy))
+    damping = [f"network/{n}" for n in ("damping_m", "damping_s") if n in names]
+    if damping:
+        out.append(("Passivity controllers' damping", damping))
+    return out
+
+
+def _log_network(rec, result, idx: np.ndarray, *, prefix: str = "") -> None:
+    """Every network signal of a two-site run as a scalar series under network/<name>."""
+    times = _time_column(result.t[idx])
+    for name in result.network:
+        entity = f"{prefix}network/{name}"
+        rec.log(entity, rr.SeriesLines(names=name, widths=1.5), static=True)
+        rec.send_columns(entity, indexes=[times],
+                         columns=rr.Scalars.columns(scalars=np.asarray(result[name], dtype=np.float64)[idx]),
+                         strict=True)
+
+
+def network_events(result) -> list[tuple[float, str, str]]:
+    """(time, text, level) of loss bursts and of the passivity controllers' episodes of action, each kind
+    capped at MAX_NETWORK_EVENTS (a note says how many were left out)."""
+    if not result.network:
+        return []
+    t, out = result.t, []
+    for name, where in (("lost_ms", "master -> slave"), ("lost_sm", "slave -> master")):
+        runs = _runs(np.asarray(result[name]) > 0.5)
+        bursts = [(a, b) for a, b in runs if b - a >= LOSS_BURST]
+        for a, b in bursts[:MAX_NETWORK_EVENTS]:
+            out.append((float(t[a]), f"loss burst {where}: {b - a} packets in a row", "WARN"))
+        if len(bursts) > MAX_NETWORK_EVENTS:
+            out.append((float(t[bursts[MAX_NETWORK_EVENTS][0]]), f"{len(bursts) - MAX_NETWORK_EVENTS} more loss bursts"
+                        f" {where} not shown", "WARN"))
+    merge = max(1, int(round(LOG_MERGE_S / result.sample_dt)))
+    for name, where in (("damping_m", "master"), ("damping_s", "slave")):
+        if name not in result.signals:
+            continue
+        episodes = _merged(_runs(np.asarray(result[name]) > 0), merge)
+        for a, b in episodes[:MAX_NETWORK_EVENTS]:
+            out.append((float(t[a]), f"passivity controller at the {where} acts for {(b - a) * result.sample_dt:.4g} s",
+                        "WARN"))
+        if len(episodes) > MAX_NETWORK_EVENTS:
+            out.append((float(t[episodes[MAX_NETWORK_EVENTS][0]]), f"{len(episodes) - MAX_NETWORK_EVENTS} more episodes"
+                        f" of the {where}'s passivity controller not shown", "WARN"))
+    return out
+
+
+def _runs(x: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index ranges where x is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], x.astype(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _merged(runs: list[tuple[int, int]], gap: int) -> list[tuple[int, int]]:
+    out: list[list[int]] = []
+    for a, b in runs:
+        if out and a - out[-1][1] < gap:
+            out[-1][1] = b
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
 
 
 def _compare_panels(controllers: list[str]) -> list[tuple[str, list[str]]]:
