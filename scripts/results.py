@@ -4,7 +4,8 @@
 
 Rows: lift and paper scenarios x endob, ndob, baseline on the default (geometric) plant, plus
 the checks behind the NDOB finding: the same lift runs on the paper's ideal kinematics and at
-half the step.
+half the step, and the controller on the lever's real kinematics (nominal.kinematics = sine),
+which regulates the tips' physical error e_P_tip.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from teleop_mj.runner import fmt
 from teleop_mj.scenario import preset
 from teleop_mj.sim import simulate
 
-COLUMNS = (("e_P_max_lifted", "max abs e_P lifted [m]"), ("e_P_rms_lifted", "RMS e_P lifted [m]"),
+COLUMNS = (("e_P_max_lifted", "max abs e_P lifted [m]"), ("e_P_tip_max_lifted", "max abs e_P_tip lifted [m]"),
+           ("e_P_rms_lifted", "RMS e_P lifted [m]"),
            ("e_F_max_lifted", "max abs e_F lifted [N]"), ("e_P_max_steady", "max abs e_P steady [m]"),
            ("e_F_max_steady", "max abs e_F steady [N]"), ("lift_off_s", "lift-off [s]"),
            ("touch_down_s", "touch-down [s]"), ("s_e_max_m", "max s_e [m]"), ("f_e_max_N", "max f_e [N]"),
@@ -27,6 +29,8 @@ RUNS = [(scn, {}, c) for scn in ("lift", "paper") for c in ("endob", "ndob", "ba
     ("lift", {"plant.kinematics": "ideal"}, "endob"),
     ("lift", {"plant.kinematics": "ideal"}, "ndob"),
     ("lift", {"sim.dt": 5e-5}, "ndob"),
+    ("lift", {"nominal.kinematics": "sine"}, "endob"),
+    ("lift", {"nominal.kinematics": "sine"}, "ndob"),
 ]
 
 

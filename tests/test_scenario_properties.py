@@ -85,6 +85,10 @@ ORACLE = {
     "channel.loss": ("float", lambda v: 0 <= v < 1),
     "channel.rate_hz": ("float", lambda v: v == 0 or (0 < v <= 1e4 and abs(1e4 / v - round(1e4 / v)) <= 1e-6 * 1e4 / v)),
     "passivity.tdpa": ("bool", None),
+    # the classic architectures' gains (README, "Two sites"): gains >= 0, a wave impedance > 0
+    **{f"coupling.{k}": ("float", NONNEG) for k in ("K_s", "D_s", "K_m", "D_m", "B_m", "k_ff", "C_2", "C_3", "z",
+                                                    "a_filter", "dv_max")},
+    "wave.b": ("float", POS),
 }
 
 

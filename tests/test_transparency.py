@@ -107,7 +107,7 @@ def test_bisection_finds_the_threshold_on_a_log_scale():
     assert np.log10(z["K_unstable"] / z["K_stable"]) <= zwidth.TOL_DECADES
     assert len(calls) == len(z["probes"]) <= 10
     low = zwidth.bisect(LIFT, "endob", 5.0, simulate=lambda sc, c, seed=0: _R(status="diverged"))
-    assert low["K_max"] is None and "unstable down to" in low["note"]
+    assert low["K_max"] is None and "unstable down to" in low["note"] and "softer is refused" in low["note"]
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -89,10 +89,16 @@ def bisect(scenario, controller: str, D_e: float, *, seed: int = 0, lo: float | 
 
     lo = scenario.contact.K_e if lo is None else lo
     while not stable(lo):  # find a stable lower end, a decade at a time
+        lower = max(K_LO, lo / 10)
+        try:  # the geometric plant refuses a contact too soft for its blocks' depth (teleop_mj.physics.geometry)
+            probe_scenario(scenario, lower, D_e)
+        except ValueError as exc:
+            return {"D_e": D_e, "K_stable": None, "K_unstable": lo, "K_max": None, "probes": probes,
+                    "note": f"unstable down to K_e = {lo:g} N/m (softer is refused: {exc})"}
         if lo <= K_LO:
             return {"D_e": D_e, "K_stable": None, "K_unstable": lo, "K_max": None, "probes": probes,
                     "note": f"unstable down to K_e = {lo:g} N/m"}
-        hi, lo = lo, max(K_LO, lo / 10)
+        hi, lo = lo, lower
     if hi > lo and stable(hi):
         return {"D_e": D_e, "K_stable": hi, "K_unstable": None, "K_max": hi, "probes": probes,
                 "note": f"stable up to the largest K_e searched, {hi:g} N/m"}

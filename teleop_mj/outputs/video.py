@@ -286,7 +286,7 @@ def _overlay_lines(label: str | None, result, idx: np.ndarray) -> list[list[str]
     head = [label] if label else []
     lines = [head + [f"t   {ti:10.2f} s", f"f_h {fh:10.2f} N", f"f_e {fe:10.2f} N", f"e_P {ep:10.2e} m"]
              for ti, fh, fe, ep in zip(t.tolist(), f_h.tolist(), f_e.tolist(), e_P.tolist())]
-    if result.network:  # two sites: the delay of the data each site acts on (ms), as it was at that frame
+    if getattr(result, "network", ()):  # two sites: the delay of the data each site acts on (ms), as it was at that frame
         ages = [np.nan_to_num(result[k][idx], nan=0.0) * 1e3 for k in ("rx_age_m", "rx_age_s")]
         for frame, am, as_ in zip(lines, ages[0].tolist(), ages[1].tolist()):
             frame.append(f"delay m<-s {am:5.0f} ms")
