@@ -82,11 +82,11 @@ def _fmt(v, digits=3) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| case | controller | TDPA | status | RMS e_P [m] | RMS e_F [N] | peak abs f_h [N] | final drift [m] |"
-             " min E_net [J] | max s_e [m] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| case | controller | TDPA | status | window | RMS e_P [m] | RMS e_F [N] | peak abs f_h [N] |"
+             " final drift [m] | min E_net [J] | max s_e [m] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         status = r["status"] if r["status"] != "diverged" else f"diverged at {r['diverged_at_s']:.2f} s"
-        lines.append(f"| {r['case']} | {r['controller']} | {'on' if r['tdpa'] else 'off'} | {status} |"
+        lines.append(f"| {r['case']} | {r['controller']} | {'on' if r['tdpa'] else 'off'} | {status} | {r['window']} |"
                      f" {_fmt(r['e_P_rms'])} | {_fmt(r['e_F_rms'])} | {_fmt(r['f_h_peak_N'])} | {_fmt(r['drift_m'])} |"
                      f" {_fmt(r['E_net_min_J'])} | {_fmt(r['s_e_max_m'])} |")
     return "\n".join(lines)
@@ -98,24 +98,32 @@ def figure(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), constrained_layout=True)
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.8), constrained_layout=True)
     sweep = [r for r in rows if r["case"].endswith(" ms") and " at " not in r["case"]]
+    colours = dict(zip(PAPER + CLASSIC, plt.get_cmap("tab10").colors))
     for c in PAPER + CLASSIC:
         for tdpa in (False, True):
             pts = [r for r in sweep if r["controller"] == c and r["tdpa"] == tdpa]
             if not pts:
                 continue
             rt = [max(float(r["case"].split()[0]), 1.0) for r in pts]  # 0 ms drawn at 1 ms on the log axis
-            style = dict(marker="o" if not tdpa else "s", ls="-" if not tdpa else "--", label=c + (" + TDPA" if tdpa else ""))
+            style = dict(marker="o" if not tdpa else "s", ls="-" if not tdpa else "--", color=colours[c],
+                         mfc="none" if tdpa else colours[c], label=c + (" + TDPA" if tdpa else ""))
             ok = [r["status"] == "ok" for r in pts]
             axes[0].plot(rt, [r["e_P_rms"] if k and r["e_P_rms"] else math.nan for r, k in zip(pts, ok)], **style)
             axes[1].plot(rt, [r["e_F_rms"] if k and r["e_F_rms"] else math.nan for r, k in zip(pts, ok)], **style)
             axes[2].plot(rt, [r["drift_m"] if k else math.nan for r, k in zip(pts, ok)], **style)
-    for ax, title in zip(axes, ("RMS e_P [m]", "RMS e_F [N]", "final drift |s_m - alpha s_s| [m]")):
+            if c in CLASSIC:  # the paper's methods have no power port: no E_net
+                axes[3].plot(rt, [r["E_net_min_J"] if r["E_net_min_J"] is not None else math.nan for r in pts], **style)
+            for r, x in zip(pts, rt):
+                if r["status"] != "ok":
+                    axes[3].plot([x], [0.0], marker="x", color=colours[c], ms=12, mew=2)
+    for ax, title in zip(axes, ("RMS e_P [m]", "RMS e_F [N]", "final drift |s_m - alpha s_s| [m]",
+                                "min E_net [J] (x: diverged)")):
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        ax.set_yscale("log" if ax is not axes[3] else "symlog", **({} if ax is not axes[3] else {"linthresh": 1e-3}))
         ax.set_xlabel("round-trip delay [ms] (0 drawn at 1)")
-        ax.set_title(title + " (stable runs only)")
+        ax.set_title(title + (" (stable runs only)" if ax is not axes[3] else ""))
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7, ncol=2)
     fig.savefig(path, dpi=110)
@@ -128,7 +136,14 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--out", type=Path, default=Path("docs"))
     ap.add_argument("--only", default="", help="comma-separated controllers (default: all)")
+    ap.add_argument("--replot", type=Path, metavar="JSON", help="redraw the table and figure from a delay_study.json")
     args = ap.parse_args(argv)
+    if args.replot:
+        data = json.loads(args.replot.read_text())
+        rows, cmd, wall, workers = data["rows"], data["command"], data["wall_s"], data.get("workers", "?")
+        args.out.mkdir(parents=True, exist_ok=True)
+        _write(args.out, rows, cmd, wall, workers)
+        return 0
     todo = cases(args.duration)
     if args.only:
         keep = set(args.only.split(","))
@@ -143,12 +158,18 @@ def main(argv=None) -> int:
                   f" ({row['wall_s']:.1f} s)", file=sys.stderr, flush=True)
     wall = time.perf_counter() - t0
     cmd = "python scripts/delay_study.py" + (" " + " ".join(argv) if argv else "")
-    (args.out / "delay_study.json").write_text(json.dumps({"command": cmd, "wall_s": wall, "rows": rows}, indent=1) + "\n")
-    (args.out / "delay_study.md").write_text(f"Made by `{cmd}` ({len(rows)} runs, {wall / 60:.1f} min on"
-                                             f" {args.workers} workers).\n\n{table(rows)}\n")
-    figure(rows, args.out / "delay_study.png")
+    (args.out / "delay_study.json").write_text(json.dumps({"command": cmd, "wall_s": wall, "workers": args.workers,
+                                                           "rows": rows}, indent=1) + "\n")
+    _write(args.out, rows, cmd, wall, args.workers)
     print(table(rows))
     return 0
+
+
+def _write(out: Path, rows: list[dict], cmd: str, wall: float, workers) -> None:
+    (out / "delay_study.md").write_text(f"Made by `{cmd}` ({len(rows)} runs, {wall / 60:.1f} min on {workers}"
+                                        f" workers). \"window\": the lifted window where the body lifted, else the"
+                                        f" steady one.\n\n{table(rows)}\n")
+    figure(rows, out / "delay_study.png")
 
 
 if __name__ == "__main__":
