@@ -76,6 +76,12 @@ def expand(sweep: Sweep, *, keep: str | None = None, out: Path | None = None,
         base = base.replace(sweep.set)
     except ValueError as exc:
         raise ValueError(f"[set]: {exc}") from None
+    for key, (low, high) in sweep.random.items():  # the whole closed range, not only the samples drawn
+        for end in (low, high):
+            try:
+                base.replace({key: end})
+            except ValueError as exc:
+                raise ValueError(f"[random] {key!r} = [{low!r}, {high!r}]: {exc}") from None
     points = []
     for values in settings(sweep):
         try:
