@@ -111,9 +111,11 @@ def connect(address: str | None, workers: int):
     from distributed import Client, LocalCluster
 
     if address is None:
-        # loopback only, no dashboard; one single-threaded process per worker (MuJoCo holds the GIL)
+        # loopback only; one single-threaded process per worker (MuJoCo holds the GIL). The scheduler
+        # always serves HTTP (health, metrics; the dashboard too where bokeh is installed): on a free
+        # loopback port, where dashboard_address=None would take 8787 on the scheduler's host
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, worker_dashboard_address=None,
+                               dashboard_address="127.0.0.1:0", worker_dashboard_address=None,
                                silence_logs=logging.ERROR)
         return Client(cluster), cluster
     try:
