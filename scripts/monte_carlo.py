@@ -49,7 +49,7 @@ def sweep_file(n_samples: int, duration: float, seed: int, kinematics: str = "ge
              f'"sim.duration" = {duration!r}', f'"plant.kinematics" = "{kinematics}"', "[random]",
              f"n = {n_samples}", f"seed = {seed}"]
     for key, v in PAPER.items():
-        low, high = sorted((0.0, SCALE * v))
+        low, high = sorted((0.0, round(SCALE * v, 12)))
         lines.append(f'"{key}" = [{low!r}, {high!r}]')
     lines += ["[figure]", 'metric = "e_P_max_lifted"', 'x = "plant.da_s"', 'y = "plant.tau_ext"']
     return "\n".join(lines) + "\n"

@@ -92,6 +92,9 @@ def test_expansion_counts_ranges_and_stable_keys(tmp_path):
     assert points.point_key(sc, "endob", 0) == points.point_key(scenario.Scenario(**{**sc.__dict__, "name": "x"}),
                                                                  "endob", 0)
     assert points.point_key(sc, "endob", 0) != points.point_key(sc, "endob", 1)
+    # unquoted dotted keys are TOML tables: the same sweep
+    plain = text.replace('"observer.o_P"', "observer.o_P").replace('"plant.da_m"', "plant.da_m")
+    assert [p.key for p in points.expand(spec.load(write(tmp_path, plain)))] == [p.key for p in pts]
 
 
 # --- the table ------------------------------------------------------------------------------------
@@ -157,6 +160,10 @@ def test_sweep_rows_failures_resume_keep_and_figure(tmp_path, capsys):
     assert code == 0, err
     rows2 = rows_of(out)
     assert len(rows2) == 16 and len({r["point"] for r in rows2}) == 16
+    assert [int(r["index"]) for r in rows2] == list(range(16))
+    # the 8 points done before are the passivity.tdpa = false ones (same settings): kept, not run again
+    assert {r["point"]: r["wall_s"] for r in rows2 if r["passivity.tdpa"] == "False"} == \
+        {r["point"]: r["wall_s"] for r in rows}
     raised = [r for r in rows2 if r["passivity.tdpa"] == "True"]
     assert {r["status"] for r in raised} == {"error"} and all("ValueError" in r["message"] for r in raised)
 

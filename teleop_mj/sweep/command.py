@@ -127,7 +127,7 @@ def run(args, argv) -> int:
             print(f"teleop-mj: sweep stopped with {bar.done} of {len(points)} points in {out / NAME}:"
                   " run the same command again to resume", file=sys.stderr)
             raise
-        table.compact({p.key: p.index for p in points})
+        table.compact({p.key: {"index": p.index, **dict(p.values)} for p in points})
         keys = {p.key for p in points}
         rows = [r for r in table.done.values() if r["point"] in keys]
         why = figure.draw(sweep, table.header, rows, out / figure.NAME)

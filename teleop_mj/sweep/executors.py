@@ -97,13 +97,12 @@ def _stop_pool(pool: ProcessPoolExecutor, running: dict, on_row: OnRow) -> None:
         if proc.is_alive():
             with contextlib.suppress(ProcessLookupError):
                 os.kill(proc.pid, signal.SIGTERM)
-    with contextlib.suppress(BaseException):
-        for fut in running:
-            if not fut.cancelled():
-                try:
-                    on_row(fut.result(timeout=30))
-                except BrokenProcessPool:
-                    pass
+    for fut in running:
+        if not fut.cancelled():
+            try:
+                on_row(fut.result(timeout=30))
+            except Exception:  # a worker that died or hung: its point runs again on resume
+                pass
 
 
 def connect(address: str | None, workers: int):

@@ -127,6 +127,8 @@ def _scenario(value: Any, base: Path) -> str:
     if value in scenario_mod.PRESETS:
         return value
     candidate = Path(value) if Path(value).is_absolute() else base / value
+    if not candidate.exists() and Path(value).exists():  # relative to the current folder instead
+        candidate = Path(value)
     return str(candidate)
 
 
@@ -146,7 +148,19 @@ def _table(data: dict, key: str) -> dict:
     value = data.get(key, {})
     if not isinstance(value, dict):
         raise ValueError(f"{key} must be a [{key}] table")
-    return value
+    return _flatten(value)
+
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """``observer.o_P = [...]`` unquoted is TOML for {"observer": {"o_P": [...]}}: both spellings mean
+    the key "observer.o_P" (and so does a [grid.observer] table)."""
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def _range(key: str, value: Any) -> tuple[float, float]:

@@ -108,9 +108,17 @@ class Table:
         finally:
             os.close(fd)
 
-    def compact(self, order: dict[str, int]) -> None:
-        """Rewrite the table deduplicated and in point order (rows of points not in ``order`` last)."""
+    def compact(self, current: dict[str, dict[str, Any]]) -> None:
+        """Rewrite the table deduplicated and in the order of ``current`` (point key -> the columns
+        it sets: its index, its swept values), rows of points not in it last. A grown sweep file
+        shifts the indices and can name a swept key that earlier rows did not have a column for."""
+        order = {key: i for i, key in enumerate(current)}
         rows = sorted(self.done.values(), key=lambda r: order.get(r["point"], len(order)))
+        for row in rows:
+            for k, v in current.get(row["point"], {}).items():
+                if k not in self.header:
+                    self.header.append(k)
+                row[k] = cell(v)
         self._rewrite(rows)
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:

@@ -1,0 +1,68 @@
+"""Sweep throughput, in one run: points per minute on 1 and 2 pool workers, and the Dask executor
+(a LocalCluster on 127.0.0.1) against the pool at the same number of workers.
+
+    python scripts/sweep_bench.py [--points 24] [--duration 2]
+
+Each configuration runs the same short points (lift, endob, sim.duration 2 s by default) into a fresh
+folder, timed from the command's start to its end (worker start-up included: a sweep pays it
+once). The Dask overhead per point is (Dask time - pool time) / points, start-up included, and again
+without it (the cluster's and the pool's start-up measured by a 1-point sweep each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from teleop_mj.sweep import command
+
+
+def timed(sweep_file: Path, out: Path, *extra: str) -> float:
+    t0 = time.perf_counter()
+    code = command.main(["sweep", str(sweep_file), "--out", str(out), "--quiet", *extra])
+    if code != 0:
+        raise SystemExit(f"sweep failed with exit code {code}")
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--points", type=int, default=24)
+    ap.add_argument("--duration", type=float, default=2.0)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+
+        def file(n: int) -> Path:
+            f = tmp / f"s{n}.toml"
+            f.write_text(f'controllers = ["endob"]\n[set]\n"sim.duration" = {args.duration!r}\n'
+                         f'[random]\nn = {n}\n"plant.da_m" = [0.0, 0.3]\n')
+            return f
+
+        many, one = file(args.points), file(1)
+        t = {
+            "pool1": timed(many, tmp / "p1", "--workers", "1"),
+            "pool2": timed(many, tmp / "p2", "--workers", "2"),
+            "dask2": timed(many, tmp / "d2", "--executor", "dask", "--workers", "2"),
+            "pool_start": timed(one, tmp / "p0", "--workers", "1"),
+            "dask_start": timed(one, tmp / "d0", "--executor", "dask", "--workers", "1"),
+        }
+    n = args.points
+    ppm = {k: 60 * n / t[k] for k in ("pool1", "pool2", "dask2")}
+    print(f"{n} points of lift/endob, sim.duration {args.duration:g} s")
+    print("| executor | workers | wall [s] | points/min |")
+    print("|---|---|---|---|")
+    for k, label, w in (("pool1", "local pool", 1), ("pool2", "local pool", 2), ("dask2", "dask LocalCluster", 2)):
+        print(f"| {label} | {w} | {t[k]:.1f} | {ppm[k]:.1f} |")
+    print(f"speed-up, 2 workers / 1: {ppm['pool2'] / ppm['pool1']:.2f}x")
+    over = (t["dask2"] - t["pool2"]) / n
+    start = t["dask_start"] - t["pool_start"]
+    print(f"Dask overhead per point against the pool (2 workers): {over * 1e3:+.0f} ms with start-up,"
+          f" {(t['dask2'] - t['pool2'] - start) / n * 1e3:+.0f} ms without"
+          f" (1-point sweeps: pool {t['pool_start']:.1f} s, Dask {t['dask_start']:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
