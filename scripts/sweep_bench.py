@@ -68,12 +68,14 @@ def main() -> None:
         runs = {"pool1": ("--workers", "1"), "pool2": ("--workers", "2"),
                 "dask2": ("--executor", "dask", "--workers", "2")}
         t: dict[str, float] = {}
+        ceilings = []
         for r in range(args.repeats):  # interleaved, best of each: the load of a shared machine drifts
+            ceilings.append(machine_ratio())
             for k, extra in runs.items():
                 t[k] = min(t.get(k, float("inf")), timed(many, tmp / f"{k}-{r}", *extra))
+        ceilings.append(machine_ratio())
         t["pool_start"] = timed(one, tmp / "p0", "--workers", "1")
         t["dask_start"] = timed(one, tmp / "d0", "--executor", "dask", "--workers", "1")
-    ceiling = machine_ratio()
     n = args.points
     ppm = {k: 60 * n / t[k] for k in ("pool1", "pool2", "dask2")}
     print(f"{n} points of lift/endob, sim.duration {args.duration:g} s")
@@ -82,7 +84,8 @@ def main() -> None:
     for k, label, w in (("pool1", "local pool", 1), ("pool2", "local pool", 2), ("dask2", "dask LocalCluster", 2)):
         print(f"| {label} | {w} | {t[k]:.1f} | {ppm[k]:.1f} |")
     print(f"speed-up, 2 workers / 1: {ppm['pool2'] / ppm['pool1']:.2f}x; two busy processes against one on"
-          f" this machine now (pure Python, no sweep): {ceiling:.2f}x")
+          f" this machine, before and after each round (pure Python, no sweep):"
+          f" {', '.join(f'{c:.2f}x' for c in ceilings)}")
     over = (t["dask2"] - t["pool2"]) / n
     start = t["dask_start"] - t["pool_start"]
     print(f"Dask overhead per point against the pool (2 workers): {over * 1e3:+.0f} ms with start-up,"
