@@ -13,6 +13,7 @@ without it (the cluster's and the pool's start-up measured by a 1-point sweep ea
 from __future__ import annotations
 
 import argparse
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -20,12 +21,23 @@ from pathlib import Path
 from teleop_mj.sweep import command
 
 
-def timed(sweep_file: Path, out: Path, *extra: str) -> float:
-    t0 = time.perf_counter()
+CORES: dict[str, float] = {}  # CPU time of the sweep's processes / wall time, per configuration
+
+
+def _cpu() -> float:
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def timed(sweep_file: Path, out: Path, *extra: str, label: str = "") -> float:
+    t0, c0 = time.perf_counter(), _cpu()
     code = command.main(["sweep", str(sweep_file), "--out", str(out), "--quiet", *extra])
     if code != 0:
         raise SystemExit(f"sweep failed with exit code {code}")
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    if label:  # the workers are children, counted once they have exited (at the sweep's end)
+        CORES[label] = max(CORES.get(label, 0.0), (_cpu() - c0) / wall)
+    return wall
 
 
 def _burn(n: int) -> float:
@@ -72,17 +84,17 @@ def main() -> None:
         for r in range(args.repeats):  # interleaved, best of each: the load of a shared machine drifts
             ceilings.append(machine_ratio())
             for k, extra in runs.items():
-                t[k] = min(t.get(k, float("inf")), timed(many, tmp / f"{k}-{r}", *extra))
+                t[k] = min(t.get(k, float("inf")), timed(many, tmp / f"{k}-{r}", *extra, label=k))
         ceilings.append(machine_ratio())
         t["pool_start"] = timed(one, tmp / "p0", "--workers", "1")
         t["dask_start"] = timed(one, tmp / "d0", "--executor", "dask", "--workers", "1")
     n = args.points
     ppm = {k: 60 * n / t[k] for k in ("pool1", "pool2", "dask2")}
     print(f"{n} points of lift/endob, sim.duration {args.duration:g} s")
-    print("| executor | workers | wall [s] | points/min |")
-    print("|---|---|---|---|")
+    print("| executor | workers | wall [s] | points/min | cores used (CPU time / wall) |")
+    print("|---|---|---|---|---|")
     for k, label, w in (("pool1", "local pool", 1), ("pool2", "local pool", 2), ("dask2", "dask LocalCluster", 2)):
-        print(f"| {label} | {w} | {t[k]:.1f} | {ppm[k]:.1f} |")
+        print(f"| {label} | {w} | {t[k]:.1f} | {ppm[k]:.1f} | {CORES.get(k, float('nan')):.2f} |")
     print(f"speed-up, 2 workers / 1: {ppm['pool2'] / ppm['pool1']:.2f}x; two busy processes against one on"
           f" this machine, before and after each round (pure Python, no sweep):"
           f" {', '.join(f'{c:.2f}x' for c in ceilings)}")
