@@ -204,7 +204,7 @@ def draw(doc: dict, folder: Path) -> None:
         ph.axhline(0.0, color="k", ls="--", lw=1)
         coh.axhline(doc["coherence_min"], color="tab:red", ls="-.", lw=1, label=f"reliable >= {doc['coherence_min']:g}")
         mag.set_yscale("log")
-        mag.set_title(f"{cond}: {transparency.CONDITIONS[cond].doc}", fontsize=9)
+        mag.set_title(f"{cond}: {transparency.CONDITIONS[cond].doc}".replace(": a", ":\na", 1), fontsize=9)
         mag.set_ylabel("|Z_t / Z_e|")
         ph.set_ylabel("phase of Z_t / Z_e [deg]")
         coh.set_ylabel("coherence (min of Z_t, Z_e)")
