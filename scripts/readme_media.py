@@ -1,6 +1,6 @@
 """The README's pictures: a still from a real run's video and one of its figures.
 
-    python scripts/readme_media.py        # runs `teleop-mj run` (lift, endob) into a temporary folder
+    python scripts/readme_media.py        # runs `teleop-mj run --quality full` (lift, endob) into a temporary folder
 
 Writes docs/rig_t3s.png (frame at t = 3 s of video.mp4, the body lifted) and docs/fig5_position_tracking.png.
 """
@@ -22,7 +22,7 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        code = teleop_mj(["run", "--out", str(out), "--quiet", "--no-rerun"])
+        code = teleop_mj(["run", "--out", str(out), "--quiet", "--no-rerun", "--quality", "full"])
         if code != 0:
             return code
         DOCS.mkdir(exist_ok=True)
