@@ -63,6 +63,8 @@ class Result:
     # two sites (teleop_mj.control.sites): the names of the network's signals among ``signals``, the links' statistics
     network: tuple[str, ...] = ()
     channel: dict = field(default_factory=dict)
+    # which engine ran (teleop_mj.engine): name, why, JIT compile time
+    engine: dict = field(default_factory=dict)
 
     def add_network(self, signals: dict[str, np.ndarray], channel: dict) -> None:
         """Add the network's logged signals (same length as the others) and the links' statistics."""

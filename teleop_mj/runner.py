@@ -55,6 +55,7 @@ def summarize(result, *, command: str) -> dict:
         "s_e0": result.s_e0,
         "wall_s": result.wall_s,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
+        "engine": result.engine,
         "mujoco_warnings": result.warnings,
         "channel": _channel(result),
         "metrics": m,

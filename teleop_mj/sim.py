@@ -78,6 +78,13 @@ def _channel_hint(scenario) -> str:
 def simulate(scenario, controller: Controller | str, *, seed: int = 0,
              progress: Callable[[float], None] | None = None, plant: LiftPlant | None = None) -> Result:
     """Run ``scenario`` for scenario.sim.duration with ``controller`` (an object or a method name)."""
+    from teleop_mj.engine import choose
+
+    engine, why = choose(scenario, controller, plant)
+    if engine == "compiled":
+        from teleop_mj.engine.compiled import simulate_compiled
+
+        return simulate_compiled(scenario, controller, seed=seed, progress=progress, plant=plant, reason=why)
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
@@ -177,4 +184,5 @@ def simulate(scenario, controller: Controller | str, *, seed: int = 0,
         first = abs(rows[0, LOG_COLUMNS.index("tau_m")]), abs(rows[0, LOG_COLUMNS.index("tau_s")])
         result.loop_stats = {"tau_m_total_variation": tv_m - first[0], "tau_s_total_variation": tv_s - first[1],
                              "saturated_fraction": n_sat / n_ctrl}
+    result.engine = {"name": "python", "reason": why}
     return result

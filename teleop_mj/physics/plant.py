@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
+from teleop_mj.engine import kernels
 from teleop_mj.physics import geometry
 from teleop_mj.physics.operator import desired_path
 
@@ -270,48 +271,7 @@ class LiftPlant:
         return {mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(self.data.warning.number) if n}
 
 
-def _normal(gap: float, dx: float, dy: float, dz: float, last: tuple) -> tuple[float, float, float]:
-    """Unit normal from geom1 to geom2: (to - from) / signed distance, which also holds in penetration."""
-    if gap == 0.0 or (dx == 0.0 and dy == 0.0 and dz == 0.0):  # exactly touching: no direction
-        return last
-    inv = 1.0 / gap
-    return dx * inv, dy * inv, dz * inv
-
-
-def _geometric_pair(delta, n, cx, cy, cz, pivot_axis, dq, ds, K, D, lever_side):
-    """Eqs. (2)-(3) between geom1 and geom2 of a pair from MuJoCo's geometry.
-
-    delta: penetration (> 0 in contact, i.e. s_h > s_m or s_s > s_e); n: unit normal geom1 -> geom2;
-    (cx, cy, cz): contact point (midpoint of the nearest points); pivot_axis: the lever's world-fixed
-    hinge (px, py, pz, ax, ay, az); dq: hinge rate; ds: rate of the vertical slide on the other side.
-    lever_side = +1 when the lever carries geom2 (hand pair), -1 when it carries geom1 (body pair).
-    Returns (P >= 0 the push, generalized force on the hinge, on the slide, in contact).
-    """
-    if delta <= 0.0:
-        return 0.0, 0.0, 0.0, False
-    nx, ny, nz = n
-    px, py, pz, ax, ay, az = pivot_axis
-    rx, ry, rz = cx - px, cy - py, cz - pz
-    # velocity of the lever's material point at the contact along n: (w x r) . n, w = dq * axis
-    v_lever = dq * ((ay * rz - az * ry) * nx + (az * rx - ax * rz) * ny + (ax * ry - ay * rx) * nz)
-    # rate at which geom2 separates from geom1 along n
-    v_sep = lever_side * (v_lever - ds * nz)
-    P = K * delta - D * v_sep
-    if P <= 0.0:  # a contact cannot pull
-        return 0.0, 0.0, 0.0, True
-    # +P n on geom2, -P n on geom1; on the hinge: axis . (r x F)
-    Fx, Fy, Fz = lever_side * P * nx, lever_side * P * ny, lever_side * P * nz
-    gen_hinge = ax * (ry * Fz - rz * Fy) + ay * (rz * Fx - rx * Fz) + az * (rx * Fy - ry * Fx)
-    return P, gen_hinge, -lever_side * P * nz, True
-
-
-def _ideal_pair(delta: float, ddelta: float, K: float, D: float, l: float, side: float):
-    """Eqs. (2)-(3) with s = l q: returns (paper-signed force, hinge torque, slide force, in contact).
-
-    side = -1 for the hand (f_h = -push, pushes the master up, the hand down), +1 for the body
-    (f_e = +push, pushes the slave down, the body up).
-    """
-    if delta <= 0.0:
-        return 0.0, 0.0, 0.0, False
-    P = max(K * delta + D * ddelta, 0.0)
-    return side * P, -side * P * l, side * P, True
+# the contact law is the compiled engine's own source (teleop_mj.engine.kernels), called here as plain Python
+_normal = kernels.normal.py_func
+_geometric_pair = kernels.geometric_pair.py_func
+_ideal_pair = kernels.ideal_pair.py_func

@@ -1,0 +1,323 @@
+"""The compiled engine: the whole closed loop inside MuJoCo's step, Python only between chunks.
+
+A numba ``cfunc`` of signature ``void(const mjModel*, mjData*)`` is registered with
+``mujoco.set_mjcb_control``. MuJoCo calls it inside ``mj_step`` after the position and velocity
+stages and their sensors, before actuation: the point where ``mj_step1`` ends. There it runs
+``kernels.control_step``: it senses state k (the plant's contact law and terms), runs the controller
+every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and ``qfrc_applied``
+for this step and the armature for the next. That is the Python engine's mj_step1 / sense /
+controller / mj_step2 split, step for step. The run advances in chunks
+``mj_step(m, d, nstep=chunk)`` ending where the Python loop checks (every WARNING_CHECK steps):
+between chunks Python hands over the next block of sensor noise, checks the stop flags set by the
+compiled code (range divergence, a lost contact), stop requests and MuJoCo's warnings, and updates
+the progress bar. The callback is always unregistered in ``finally``.
+
+The callback finds the run's arrays through a table of addresses kept in a global of its own
+compiled module (``_slot``): calling the cfunc with a null model pointer stores the table's
+address, so nothing is baked into the cached machine code.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+import types as pytypes
+
+import mujoco
+import numpy as np
+
+from teleop_mj.control.controller import BilateralTSM, Measurement
+from teleop_mj.control.observer import ENDOB3
+from teleop_mj.engine import kernels as K
+
+_TABLE = 24  # addresses of P, S, LS, LOG, NET, NOISE, RF, RB, sensordata, ctrl, qfrc_applied, armature; their sizes
+
+
+def _build_callback():
+    import numba
+    from llvmlite import ir
+    from numba import carray, types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _slot(typingctx):
+        """Pointer to an int64 global of the callback's own module (the table's address)."""
+        def codegen(context, builder, signature, args):
+            name = "teleop_mj_engine_table"
+            gv = builder.module.globals.get(name)
+            if gv is None:
+                gv = ir.GlobalVariable(builder.module, ir.IntType(64), name)
+                gv.linkage = "internal"
+                gv.initializer = ir.Constant(ir.IntType(64), 0)
+            return gv
+        return types.CPointer(types.int64)(), codegen
+
+    @intrinsic
+    def _f64(typingctx, addr):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], ir.PointerType(ir.DoubleType()))
+        return types.CPointer(types.float64)(types.int64), codegen
+
+    @intrinsic
+    def _i64(typingctx, addr):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], ir.PointerType(ir.IntType(64)))
+        return types.CPointer(types.int64)(types.int64), codegen
+
+    @intrinsic
+    def _addr(typingctx, ptr):
+        def codegen(context, builder, signature, args):
+            return builder.ptrtoint(args[0], ir.IntType(64))
+        return types.int64(types.voidptr), codegen
+
+    def callback(m, d):
+        slot = _slot()
+        if _addr(m) == 0:  # registration: d carries the table's address (0 to forget it)
+            slot[0] = _addr(d)
+            return
+        a = slot[0]
+        if a == 0:
+            return
+        tab = carray(_i64(a), 24)
+        K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]),
+                       carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[15]),
+                       carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]), carray(_f64(tab[6]), tab[18]),
+                       carray(_f64(tab[7]), tab[19]), carray(_f64(tab[8]), tab[20]), carray(_f64(tab[9]), tab[21]),
+                       carray(_f64(tab[10]), tab[22]), carray(_f64(tab[11]), tab[23]))
+
+    return numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True)(callback)
+
+
+_CALLBACK: dict = {}
+
+
+def callback():
+    """(the cfunc, seconds it took to compile or load from numba's cache in this process; 0 after)."""
+    if "cb" in _CALLBACK:
+        return _CALLBACK["cb"], 0.0
+    t0 = time.perf_counter()
+    _CALLBACK["cb"] = cb = _build_callback()
+    _CALLBACK["compile_s"] = dt = time.perf_counter() - t0
+    return cb, dt
+
+
+# ------------------------------------------------------------------ what the engine covers
+def uncovered(scenario, controller, plant) -> str:
+    """Why the compiled engine cannot run this, or "" when it can."""
+    from teleop_mj.control.controller import METHODS
+
+    if K.numba is None:
+        return "numba is not installed (pip install numba)"
+    if not isinstance(controller, str):
+        return "the controller is a Python object (a user's controller runs on the Python engine)"
+    if controller not in METHODS:
+        return f"controller {controller!r} is not one of the paper's methods ({', '.join(METHODS)})"
+    if plant is not None and plant.k != 0:
+        return "the plant passed in has already advanced"
+    if scenario.operator.excitation != "none":
+        return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
+    ch = scenario.channel
+    if ch.jitter or ch.loss or ch.rate_hz:
+        return "the channel has jitter, loss or a packet rate (only a constant delay is compiled)"
+    if scenario.passivity.tdpa:
+        return "passivity.tdpa = true"
+    return ""
+
+
+# ------------------------------------------------------------------ the run
+def _params(scenario, plant, controller) -> np.ndarray:
+    sim = scenario.sim
+    two = not isinstance(controller, BilateralTSM)
+    law = controller.master.law if two else controller
+    P = np.zeros(K.P_SIZE)
+    P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
+    P[K.P_DECIM] = sim.log_every > 1
+    sn = scenario.sensors
+    P[K.P_NOISY] = any((sn.q_noise, sn.dq_noise, sn.f_noise))
+    P[K.P_IDEAL], P[K.P_TWO] = plant.ideal, two
+    P[K.P_S_E0], P[K.P_GAP0_H], P[K.P_GAP0_E] = plant.s_e0, plant.gap0_h, plant.gap0_e
+    P[K.P_L_M], P[K.P_L_S] = plant.l_m, plant.l_s
+    P[K.P_PIV_M:K.P_PIV_M + 6] = plant.pivot_m
+    P[K.P_PIV_S:K.P_PIV_S + 6] = plant.pivot_s
+    P[K.P_A_M:K.P_A_M + 3] = plant._a_m
+    P[K.P_A_S:K.P_A_S + 3] = plant._a_s
+    P[K.P_TERMS:K.P_TERMS + 19] = plant._terms
+    op = scenario.operator
+    P[K.P_OP_A], P[K.P_OP_T], P[K.P_OP_CYC] = op.s_ref_amp, op.t_turn, op.cycles
+    from teleop_mj.sim import NOISE_BLOCK
+
+    P[K.P_NOISE_BLOCK] = NOISE_BLOCK
+    P[K.P_K:K.P_K + 29] = law._k
+    P[K.P_SINE] = law._sine
+    P[K.P_KS:K.P_KS + 3] = law._ks
+    obs_P, obs_F = law.observer_P, law.observer_F
+    P[K.P_HAS_OBS] = obs_P is not None
+    if obs_P is not None:
+        P[K.P_UNROLL] = isinstance(obs_P, ENDOB3)
+        P[K.P_R], P[K.P_OBS_DT] = obs_P.r, obs_P.dt
+        P[K.P_LP:K.P_LP + obs_P.r] = obs_P.L
+        P[K.P_LF:K.P_LF + obs_F.r] = obs_F.L
+    md = law.model
+    P[K.P_VIRT:K.P_VIRT + 5] = (md.n.a_mn, md.n.a_sn, md.alpha, md.n.D_hn, md.beta * md.n.D_en)
+    if two:
+        P[K.P_BASE_F], P[K.P_BASE_B] = controller.forward._base, controller.backward._base
+        P[K.P_PERIOD] = controller.forward.period
+    return P
+
+
+def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None, plant=None, reason: str = ""):
+    """teleop_mj.sim.simulate on the compiled engine: the same Result, bit for bit."""
+    from teleop_mj.control.registry import build
+    from teleop_mj.errors import Interrupted, check_stop, stop_requested
+    from teleop_mj.physics.plant import ContactLost, LiftPlant
+    from teleop_mj.result import LOG_COLUMNS, Result
+    from teleop_mj.sim import NOISE_BLOCK, WARNING_CHECK, Diverged, _channel_hint, _check_state
+
+    cb, compile_s = callback()
+    plant = plant or LiftPlant(scenario)
+    sim = scenario.sim
+    n_steps = int(round(sim.duration / sim.dt))
+    N, L = sim.steps_per_control, sim.log_every
+    c = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
+    c.reset()
+    two = not isinstance(c, BilateralTSM)
+    m, d = plant.model, plant.data
+
+    P = _params(scenario, plant, c)
+    S = np.zeros(K.S_SIZE)
+    S[K.S_T], S[K.S_COS_PI_T] = plant.t, plant._cos_pi_t
+    S[K.S_N_H:K.S_N_H + 3], S[K.S_N_E:K.S_N_E + 3] = plant.normal_h, plant.normal_e
+    LS = np.zeros((2, K.LS_SIZE))
+    for row in LS:
+        K.law_reset.py_func(P, row)
+    decimated = L > 1
+    width = K.LOG_WIDTH + (6 if decimated else 0)
+    n_rows = -(-(-(-n_steps // N)) // L)
+    LOG = np.zeros(n_rows * width)
+    NET = np.zeros(n_rows * K.NET_WIDTH if two else 1)
+    noisy = P[K.P_NOISY] != 0.0
+    NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
+    RF = np.zeros((int(P[K.P_BASE_F]) + 1) * K.PAYLOAD)
+    RB = np.zeros((int(P[K.P_BASE_B]) + 1) * K.PAYLOAD)
+    arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
+    for a in arrays:
+        assert a.dtype == np.float64 and a.flags.c_contiguous
+    table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays], dtype=np.int64)
+    assert len(table) == _TABLE and d.sensordata.size == 22
+
+    rng = np.random.default_rng(seed)
+    sn = scenario.sensors
+    sigma = [sn.q_noise, sn.dq_noise, sn.q_noise, sn.dq_noise, sn.f_noise, sn.f_noise]
+    noise = NOISE.reshape(-1, 6) if noisy else None
+    drawn = 0  # noise blocks drawn so far, in the Python engine's order
+    channel_hint = _channel_hint(scenario) if two else ""
+    warn = d.warning
+    tick = max(1, n_steps // 200)
+    status, message, stop_signal = "ok", "", ""
+
+    def sense_final() -> None:
+        """Sense the state the run stands in (the Python engine's last sense), unless a stop came first."""
+        if S[K.S_STOP] == K.STOP_NONE:
+            S[K.S_MODE] = K.MODE_SENSE
+            mujoco.mj_step1(m, d)
+
+    def raise_stop() -> None:
+        code = S[K.S_STOP]
+        if code == K.STOP_RANGE:
+            st = Measurement(t=S[K.S_T], q_m=S[K.S_Q_M], dq_m=S[K.S_DQ_M], q_s=S[K.S_Q_S], dq_s=S[K.S_DQ_S],
+                             f_h=S[K.S_F_H], f_e=S[K.S_F_E], contact_h=S[K.S_C_H] != 0.0,
+                             contact_e=S[K.S_C_E] != 0.0)
+            at = pytypes.SimpleNamespace(s_h=S[K.S_S_H], s_e=S[K.S_S_E], scenario=scenario)
+            _check_state(st, at, S[K.S_TAU_M], S[K.S_TAU_S], channel_hint)
+            raise Diverged(st.t, "state", math.nan, "left the rig's range")  # not reached: _check_state raised
+        pair = "hand" if code == K.STOP_LOST_HAND else "body"
+        q, sv = S[K.S_LOST_Q], S[K.S_LOST_SV]
+        depth = sv - plant.l_m * math.sin(q) if pair == "hand" else plant.l_s * math.sin(q) - sv
+        raise ContactLost(S[K.S_T], pair, depth, S[K.S_LOST_NZ], plant.depth_holds[pair], q)
+
+    def sync_plant() -> None:
+        plant.k = int(S[K.S_K])
+        plant.t = plant.k * plant.dt
+
+    k = 0
+    wall0 = time.perf_counter()
+    cb.ctypes(None, ctypes.c_void_p(table.ctypes.data))
+    mujoco.set_mjcb_control(cb.ctypes)
+    try:
+        try:
+            while k < n_steps:
+                end = 1 if k == 0 else min(n_steps, k + WARNING_CHECK)  # ends where the Python loop checks
+                if noisy:
+                    need = ((end - 1) // N) // NOISE_BLOCK
+                    while drawn <= need:
+                        slot = drawn % K.NOISE_SLOTS
+                        noise[slot * NOISE_BLOCK:(slot + 1) * NOISE_BLOCK] = rng.standard_normal((NOISE_BLOCK, 6)) * sigma
+                        drawn += 1
+                mujoco.mj_step(m, d, nstep=end - k)
+                if S[K.S_STOP] != K.STOP_NONE:
+                    raise_stop()
+                k = int(S[K.S_K])
+                sync_plant()
+                if (k - 1) % WARNING_CHECK == 0:
+                    if stop_requested() or warn.number.any():
+                        sense_final()  # the Python loop sensed this state before its checks
+                        if S[K.S_STOP] != K.STOP_NONE:
+                            raise_stop()
+                        check_stop()
+                        name, count = next(iter(plant.warnings().items()))
+                        raise Diverged(plant.t, f"MuJoCo warning {name}", count,
+                                       "(MuJoCo reset or clamped its state: the simulation blew up; try a smaller"
+                                       " --dt)")
+                    if progress is not None and (k - 1) % tick == 0:
+                        progress((k - 1) / n_steps)
+            sense_final()
+            if S[K.S_STOP] != K.STOP_NONE:
+                raise_stop()
+        except (Diverged, ContactLost) as exc:
+            status, message = "diverged", str(exc)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            sense_final()
+            status, stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")
+            sync_plant()
+            message = f"interrupted by {stop_signal} at t = {plant.t:.4f} s"
+    finally:
+        mujoco.set_mjcb_control(None)
+        cb.ctypes(None, None)
+    wall = time.perf_counter() - wall0
+    sync_plant()
+    rows_n = int(S[K.S_ROWS])
+    rows = LOG[: rows_n * width].reshape(rows_n, width)
+    if decimated and S[K.S_OPEN] != 0.0:  # the last row: close it with the state the run ended in
+        rows[-1, K.LOG_WIDTH:] = (S[K.S_DQ_M], S[K.S_DQ_S], S[K.S_F_H], S[K.S_F_E], S[K.S_Q_M], S[K.S_Q_S])
+    _to_plant_state(plant, S)
+    if status == "ok" and progress is not None:
+        progress(1.0)
+    result = Result.from_log(rows, scenario=scenario, controller=c.name, plant=plant, wall_s=wall,
+                             steps=plant.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
+    if two:
+        f, b = c.forward, c.backward
+        f.sent = b.sent = int(S[K.S_SENT])
+        f.delays = [f._base * f.period] * int(S[K.S_ARR_F])
+        b.delays = [b._base * b.period] * int(S[K.S_ARR_B])
+        net = NET[: rows_n * K.NET_WIDTH].reshape(rows_n, K.NET_WIDTH)
+        result.add_network({name: net[:, i].copy() for i, name in enumerate(c.NETWORK_COLUMNS)}, c.channel_stats())
+    if decimated:
+        n_ctrl = max(1, (plant.k + N - 1) // N)
+        first = abs(rows[0, LOG_COLUMNS.index("tau_m")]), abs(rows[0, LOG_COLUMNS.index("tau_s")])
+        result.loop_stats = {"tau_m_total_variation": S[K.S_TV_M] - first[0],
+                             "tau_s_total_variation": S[K.S_TV_S] - first[1],
+                             "saturated_fraction": S[K.S_N_SAT] / n_ctrl}
+    result.engine = {"name": "compiled", "reason": reason, "compile_s": compile_s}
+    return result
+
+
+def _to_plant_state(plant, S) -> None:
+    """The plant's Python view of the state the run ended in (as after the Python engine's last sense)."""
+    st = plant.state
+    st.t, st.q_m, st.dq_m, st.q_s, st.dq_s = S[K.S_T], S[K.S_Q_M], S[K.S_DQ_M], S[K.S_Q_S], S[K.S_DQ_S]
+    st.f_h, st.f_e, st.contact_h, st.contact_e = S[K.S_F_H], S[K.S_F_E], S[K.S_C_H] != 0.0, S[K.S_C_E] != 0.0
+    plant.s_h, plant.ds_h, plant.s_e, plant.ds_e, plant.s_h_ref = (
+        S[K.S_S_H], S[K.S_DS_H], S[K.S_S_E], S[K.S_DS_E], S[K.S_S_REF])
+    plant.normal_h = tuple(S[K.S_N_H:K.S_N_H + 3])
+    plant.normal_e = tuple(S[K.S_N_E:K.S_N_E + 3])

@@ -1,0 +1,475 @@
+"""The closed loop's equations as plain functions of floats and float arrays, compiled by numba.
+
+Each function here is decorated with ``njit`` (numba, ``cache=True``): the compiled engine
+(teleop_mj.engine.compiled) calls the compiled versions inside MuJoCo's control callback, and the
+Python engine can call the very same source through ``.py_func``. teleop_mj.physics.plant does so
+for the contact law (``normal``, ``geometric_pair``, ``ideal_pair``); the controller, the observers
+and the plant terms keep their readable Python classes (teleop_mj.control.controller, observer,
+physics.plant), and tests/test_engine.py holds ``control_step`` equal to them bit for bit on every
+method, kinematics, noise and channel combination the compiled engine covers.
+
+Bit identity: every expression keeps the operation order of the Python code it mirrors (numba
+does not contract a*b+c into fma nor reassociate without fastmath, which is not used), math.sin,
+cos, exp, fmod and ``x**p`` call the same libm as CPython, and max() is written out as Python
+evaluates it (NaN and -0.0 included).
+
+Layouts: ``P`` holds a run's constants, ``S`` the loop's state, ``LS`` one row per control law
+(one centralised, or one per site over the channel); the index names below say what each holds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba
+
+    njit = numba.njit(cache=True)
+except ImportError:  # the Python engine runs without numba; the compiled engine says it is missing
+    numba = None
+
+    def njit(fn):
+        fn.py_func = fn
+        return fn
+
+
+def _layout(*names_sizes):
+    """Consecutive indices for (name, size) pairs: {name: start}, total length."""
+    at, out = 0, {}
+    for name, size in names_sizes:
+        out[name] = at
+        at += size
+    return out, at
+
+
+NOISE_SLOTS = 2  # noise blocks held at once (a chunk of steps spans at most two)
+LOST_NORMAL_Z = 0.5  # teleop_mj.physics.plant.LOST_NORMAL_Z (checked equal by the tests)
+
+# ---- P: constants of a run
+_P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), ("IDEAL", 1), ("TWO", 1),
+                     ("S_E0", 1), ("GAP0_H", 1), ("GAP0_E", 1), ("L_M", 1), ("L_S", 1), ("PIV_M", 6), ("PIV_S", 6),
+                     ("A_M", 3), ("A_S", 3), ("TERMS", 19), ("OP_A", 1), ("OP_T", 1), ("OP_CYC", 1),
+                     ("NOISE_BLOCK", 1), ("K", 29), ("SINE", 1), ("KS", 3), ("HAS_OBS", 1), ("UNROLL", 1), ("R", 1),
+                     ("OBS_DT", 1), ("LP", 8), ("LF", 8), ("VIRT", 5), ("BASE_F", 1), ("BASE_B", 1), ("PERIOD", 1))
+P_DT, P_N, P_L, P_DECIM, P_NOISY, P_IDEAL, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "IDEAL", "TWO"))
+P_S_E0, P_GAP0_H, P_GAP0_E, P_L_M, P_L_S = (_P[k] for k in ("S_E0", "GAP0_H", "GAP0_E", "L_M", "L_S"))
+P_PIV_M, P_PIV_S, P_A_M, P_A_S, P_TERMS = (_P[k] for k in ("PIV_M", "PIV_S", "A_M", "A_S", "TERMS"))
+P_OP_A, P_OP_T, P_OP_CYC, P_NOISE_BLOCK = (_P[k] for k in ("OP_A", "OP_T", "OP_CYC", "NOISE_BLOCK"))
+P_K, P_SINE, P_KS, P_HAS_OBS, P_UNROLL, P_R, P_OBS_DT, P_LP, P_LF, P_VIRT = (
+    _P[k] for k in ("K", "SINE", "KS", "HAS_OBS", "UNROLL", "R", "OBS_DT", "LP", "LF", "VIRT"))
+P_BASE_F, P_BASE_B, P_PERIOD = _P["BASE_F"], _P["BASE_B"], _P["PERIOD"]
+
+# ---- S: the loop's state (the plant's sensed state k, torques held, counters, why it stopped)
+_S, S_SIZE = _layout(("K", 1), ("MODE", 1), ("STOP", 1), ("ROWS", 1), ("OPEN", 1), ("T", 1), ("Q_M", 1),
+                     ("DQ_M", 1), ("Q_S", 1), ("DQ_S", 1), ("F_H", 1), ("F_E", 1), ("C_H", 1), ("C_E", 1),
+                     ("S_H", 1), ("DS_H", 1), ("S_E", 1), ("DS_E", 1), ("S_REF", 1), ("QFRC", 4), ("N_H", 3),
+                     ("N_E", 3), ("COS_PI_T", 1), ("TAU_M", 1), ("TAU_S", 1), ("TV_M", 1), ("TV_S", 1), ("N_SAT", 1),
+                     ("SENT", 1), ("ARR_F", 1), ("ARR_B", 1), ("LOST_NZ", 1), ("LOST_Q", 1), ("LOST_SV", 1))
+S_K, S_MODE, S_STOP, S_ROWS, S_OPEN, S_T = (_S[k] for k in ("K", "MODE", "STOP", "ROWS", "OPEN", "T"))
+S_Q_M, S_DQ_M, S_Q_S, S_DQ_S, S_F_H, S_F_E, S_C_H, S_C_E = (
+    _S[k] for k in ("Q_M", "DQ_M", "Q_S", "DQ_S", "F_H", "F_E", "C_H", "C_E"))
+S_S_H, S_DS_H, S_S_E, S_DS_E, S_S_REF, S_QFRC, S_N_H, S_N_E, S_COS_PI_T = (
+    _S[k] for k in ("S_H", "DS_H", "S_E", "DS_E", "S_REF", "QFRC", "N_H", "N_E", "COS_PI_T"))
+S_TAU_M, S_TAU_S, S_TV_M, S_TV_S, S_N_SAT = (_S[k] for k in ("TAU_M", "TAU_S", "TV_M", "TV_S", "N_SAT"))
+S_SENT, S_ARR_F, S_ARR_B, S_LOST_NZ, S_LOST_Q, S_LOST_SV = (
+    _S[k] for k in ("SENT", "ARR_F", "ARR_B", "LOST_NZ", "LOST_Q", "LOST_SV"))
+MODE_RUN, MODE_SENSE = 0.0, 1.0  # MODE_SENSE: only sense the state (the run's final state, before checks)
+STOP_NONE, STOP_RANGE, STOP_LOST_HAND, STOP_LOST_BODY = 0.0, 1.0, 2.0, 3.0
+
+# ---- LS: one control law's state (BilateralTSM + its two observers)
+_LS, LS_SIZE = _layout(("FORCE_LOOP", 1), ("U_P", 1), ("U_F", 1), ("D_P_HAT", 1), ("D_F_HAT", 1), ("SAT", 1),
+                       ("ZP", 8), ("EP", 8), ("ZF", 8), ("EF", 8))
+LS_FORCE_LOOP, LS_U_P, LS_U_F, LS_D_P_HAT, LS_D_F_HAT, LS_SAT, LS_ZP, LS_EP, LS_ZF, LS_EF = (
+    _LS[k] for k in ("FORCE_LOOP", "U_P", "U_F", "D_P_HAT", "D_F_HAT", "SAT", "ZP", "EP", "ZF", "EF"))
+
+LOG_WIDTH = 20  # len(teleop_mj.result.LOG_COLUMNS); + 6 NEXT_COLUMNS when decimated
+NET_WIDTH = 14  # len(TwoSites.NETWORK_COLUMNS) for two PaperSite halves
+PAYLOAD = 4  # (q, dq, f, contact) per packet
+
+
+# ------------------------------------------------------------------ contact law, eqs. (2)-(3)
+@njit
+def normal(gap, dx, dy, dz, last):
+    """Unit normal from geom1 to geom2: (to - from) / signed distance, which also holds in penetration."""
+    if gap == 0.0 or (dx == 0.0 and dy == 0.0 and dz == 0.0):  # exactly touching: no direction
+        return last
+    inv = 1.0 / gap
+    return dx * inv, dy * inv, dz * inv
+
+
+@njit
+def geometric_pair(delta, n, cx, cy, cz, pivot_axis, dq, ds, K, D, lever_side):
+    """Eqs. (2)-(3) between geom1 and geom2 of a pair from MuJoCo's geometry.
+
+    delta: penetration (> 0 in contact, i.e. s_h > s_m or s_s > s_e); n: unit normal geom1 -> geom2;
+    (cx, cy, cz): contact point (midpoint of the nearest points); pivot_axis: the lever's world-fixed
+    hinge (px, py, pz, ax, ay, az); dq: hinge rate; ds: rate of the vertical slide on the other side.
+    lever_side = +1 when the lever carries geom2 (hand pair), -1 when it carries geom1 (body pair).
+    Returns (P >= 0 the push, generalized force on the hinge, on the slide, in contact).
+    """
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0, False
+    nx, ny, nz = n
+    px, py, pz, ax, ay, az = pivot_axis
+    rx, ry, rz = cx - px, cy - py, cz - pz
+    # velocity of the lever's material point at the contact along n: (w x r) . n, w = dq * axis
+    v_lever = dq * ((ay * rz - az * ry) * nx + (az * rx - ax * rz) * ny + (ax * ry - ay * rx) * nz)
+    # rate at which geom2 separates from geom1 along n
+    v_sep = lever_side * (v_lever - ds * nz)
+    P = K * delta - D * v_sep
+    if P <= 0.0:  # a contact cannot pull
+        return 0.0, 0.0, 0.0, True
+    # +P n on geom2, -P n on geom1; on the hinge: axis . (r x F)
+    Fx, Fy, Fz = lever_side * P * nx, lever_side * P * ny, lever_side * P * nz
+    gen_hinge = ax * (ry * Fz - rz * Fy) + ay * (rz * Fx - rx * Fz) + az * (rx * Fy - ry * Fx)
+    return P, gen_hinge, -lever_side * P * nz, True
+
+
+@njit
+def ideal_pair(delta, ddelta, K, D, l, side):
+    """Eqs. (2)-(3) with s = l q: returns (paper-signed force, hinge torque, slide force, in contact).
+
+    side = -1 for the hand (f_h = -push, pushes the master up, the hand down), +1 for the body
+    (f_e = +push, pushes the slave down, the body up).
+    """
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0, False
+    push = K * delta + D * ddelta
+    P = 0.0 if 0.0 > push else push  # Python's max(push, 0.0), NaN and -0.0 included
+    return side * P, -side * P * l, side * P, True
+
+
+# ------------------------------------------------------------------ operator's path, plant terms
+@njit
+def base_path(A, T, cycles, t):
+    """(s_h^r, ds_h^r, dds_h^r): teleop_mj.physics.operator.base_path of (s_ref_amp, t_turn, cycles)."""
+    if cycles > 1 and t < 2 * T * cycles:
+        t = np.fmod(t, 2 * T)  # math.fmod is not in numba; fmod is exact, so both give the same
+    if t < T:
+        e = A * math.exp(-t)
+        return A - e, e, -e
+    if t < 2 * T:
+        e = A * math.exp(t - 2 * T)
+        return A - e, -e, -e
+    return 0.0, 0.0, 0.0
+
+
+@njit
+def sense(P, S, sens):
+    """LiftPlant.sense on the sensordata of state k: the contact law, the plant terms and the operator
+    (the joint forces S[QFRC] that act over the next step). False when a contact pair was lost."""
+    q_m, dq_m, q_s, dq_s, s_h, ds_h, s_e, ds_e = sens[0], sens[1], sens[2], sens[3], sens[4], sens[5], sens[6], sens[7]
+    s_e -= P[P_S_E0]
+    T0 = P_TERMS
+    K_h, D_h, K_e, D_e, tau_ext0 = P[T0], P[T0 + 1], P[T0 + 2], P[T0 + 3], P[T0 + 4]
+    b_mq, b_mdq, db_m, g_mn, dg_m = P[T0 + 5], P[T0 + 6], P[T0 + 7], P[T0 + 8], P[T0 + 9]
+    b_sq, b_sdq, db_s, g_sn, dg_s = P[T0 + 10], P[T0 + 11], P[T0 + 12], P[T0 + 13], P[T0 + 14]
+    M_h, k_h, b_h, lambda_h1 = P[T0 + 15], P[T0 + 16], P[T0 + 17], P[T0 + 18]
+    l_m, l_s = P[P_L_M], P[P_L_S]
+    if P[P_IDEAL] != 0.0:
+        f_h, gen_m, gen_h, c_h = ideal_pair(s_h - l_m * q_m, ds_h - l_m * dq_m, K_h, D_h, l_m, -1.0)
+        f_e, gen_s, gen_e, c_e = ideal_pair(l_s * q_s - s_e, l_s * dq_s - ds_e, K_e, D_e, l_s, 1.0)
+    else:
+        gap_h, h1x, h1y, h1z, h2x, h2y, h2z = sens[8], sens[9], sens[10], sens[11], sens[12], sens[13], sens[14]
+        gap_e, e1x, e1y, e1z, e2x, e2y, e2z = sens[15], sens[16], sens[17], sens[18], sens[19], sens[20], sens[21]
+        n_h = normal(gap_h, h2x - h1x, h2y - h1y, h2z - h1z, (S[S_N_H], S[S_N_H + 1], S[S_N_H + 2]))
+        n_e = normal(gap_e, e2x - e1x, e2y - e1y, e2z - e1z, (S[S_N_E], S[S_N_E + 1], S[S_N_E + 2]))
+        S[S_N_H], S[S_N_H + 1], S[S_N_H + 2] = n_h
+        S[S_N_E], S[S_N_E + 1], S[S_N_E + 2] = n_e
+        gap0_h, gap0_e = P[P_GAP0_H], P[P_GAP0_E]
+        lost_h = n_h[2] < LOST_NORMAL_Z and gap_h < gap0_h
+        if lost_h or (n_e[2] < LOST_NORMAL_Z and gap_e < gap0_e):
+            S[S_STOP] = STOP_LOST_HAND if lost_h else STOP_LOST_BODY
+            S[S_LOST_NZ] = n_h[2] if lost_h else n_e[2]
+            S[S_LOST_Q] = q_m if lost_h else q_s
+            S[S_LOST_SV] = s_h if lost_h else s_e
+            return False
+        pm, ps = P_PIV_M, P_PIV_S
+        P_h, gen_m, gen_h, c_h = geometric_pair(
+            gap0_h - gap_h, n_h, 0.5 * (h1x + h2x), 0.5 * (h1y + h2y), 0.5 * (h1z + h2z),
+            (P[pm], P[pm + 1], P[pm + 2], P[pm + 3], P[pm + 4], P[pm + 5]), dq_m, ds_h, K_h, D_h, 1.0)
+        P_e, gen_s, gen_e, c_e = geometric_pair(
+            gap0_e - gap_e, n_e, 0.5 * (e1x + e2x), 0.5 * (e1y + e2y), 0.5 * (e1z + e2z),
+            (P[ps], P[ps + 1], P[ps + 2], P[ps + 3], P[ps + 4], P[ps + 5]), dq_s, ds_e, K_e, D_e, -1.0)
+        f_h, f_e = -P_h, P_e
+
+    t = S[S_T]
+    sin_pi_t, cos_pi_t = math.sin(math.pi * t), S[S_COS_PI_T]
+    tau_ext = tau_ext0 * 2.0 * sin_pi_t * cos_pi_t  # tau_ext sin(2 pi t)
+    b_m = (b_mq * q_m + b_mdq * dq_m) * (1.0 + db_m * sin_pi_t)
+    g_m = g_mn * (1.0 + dg_m * math.sin(q_m))
+    b_s = (b_sq * q_s + b_sdq * dq_s) * (1.0 + db_s * (2.0 * cos_pi_t * cos_pi_t - 1.0))  # cos(2 pi t)
+    g_s = g_sn * (1.0 + dg_s * math.sin(q_s))
+    s_r, ds_r, dds_r = base_path(P[P_OP_A], P[P_OP_T], int(P[P_OP_CYC]), t)
+    muscle = M_h * dds_r + k_h * (ds_r - ds_h) + b_h * (s_r - s_h) + lambda_h1 * f_h
+    S[S_QFRC] = gen_m - b_m - g_m - tau_ext
+    S[S_QFRC + 1] = gen_h + muscle
+    S[S_QFRC + 2] = gen_s - b_s - g_s - tau_ext
+    S[S_QFRC + 3] = gen_e
+    S[S_Q_M], S[S_DQ_M], S[S_Q_S], S[S_DQ_S], S[S_F_H], S[S_F_E] = q_m, dq_m, q_s, dq_s, f_h, f_e
+    S[S_C_H] = 1.0 if c_h else 0.0
+    S[S_C_E] = 1.0 if c_e else 0.0
+    S[S_S_H], S[S_DS_H], S[S_S_E], S[S_DS_E], S[S_S_REF] = s_h, ds_h, s_e, ds_e, s_r
+    return True
+
+
+@njit
+def set_inertia(P, S, arm, k):
+    """LiftPlant._set_inertia at t = k dt: the armature that makes each hinge's inertia a(t)."""
+    t = k * P[P_DT]
+    S[S_T] = t
+    S[S_COS_PI_T] = c = math.cos(math.pi * t)
+    arm[0] = P[P_A_M] + P[P_A_M + 1] * c - P[P_A_M + 2]
+    arm[2] = P[P_A_S] + P[P_A_S + 1] * c - P[P_A_S + 2]
+
+
+# ------------------------------------------------------------------ ENDOB, eqs. (19)-(20)
+@njit
+def observer_reset(P, z, eps, gains, y):
+    """ENDOB.reset(y) (ENDOB3: the order r < 3 embedded in r = 3 with zero gains and states)."""
+    r = int(P[P_R])
+    width = 3 if P[P_UNROLL] != 0.0 else r
+    for i in range(width):
+        z[i] = -gains[i] * y if i < r else 0.0
+        eps[i] = 0.0
+
+
+@njit
+def observer_estimate(P, z, eps, gains, y):
+    """eps = z + L y, d_hat = eps[0] (ENDOB.estimate, ENDOB3.estimate)."""
+    width = 3 if P[P_UNROLL] != 0.0 else int(P[P_R])
+    for i in range(width):
+        eps[i] = z[i] + gains[i] * y
+    return eps[0]
+
+
+@njit
+def observer_update(P, z, eps, gains, v):
+    """Advance z with the applied input v: ENDOB3.update (unrolled) or ENDOB.update (order r > 3)."""
+    dt = P[P_OBS_DT]
+    w = eps[0] + v
+    if P[P_UNROLL] != 0.0:
+        z0, z1, z2 = z[0], z[1], z[2]
+        z[0] = z0 + dt * (eps[1] - gains[0] * w)
+        z[1] = z1 + dt * (eps[2] - gains[1] * w)
+        z[2] = z2 - dt * gains[2] * w
+        return
+    r = int(P[P_R])
+    for i in range(r):
+        e_next = eps[i + 1] if i + 1 < r else 0.0
+        z[i] = z[i] + dt * (e_next - gains[i] * w)
+
+
+@njit
+def law_reset(P, ls):
+    """BilateralTSM.reset: observers at 0, no force loop, outputs 0."""
+    ls[:] = 0.0
+    if P[P_HAS_OBS] != 0.0:
+        observer_reset(P, ls[LS_ZP:LS_ZP + 8], ls[LS_EP:LS_EP + 8], P[P_LP:P_LP + 8], 0.0)
+        observer_reset(P, ls[LS_ZF:LS_ZF + 8], ls[LS_EF:LS_EF + 8], P[P_LF:P_LF + 8], 0.0)
+
+
+# ------------------------------------------------------------------ TSM law, eqs. (26)-(28), torque map (14)
+@njit
+def law_step(P, ls, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e):
+    """BilateralTSM.step on one measurement: returns (tau_m, tau_s); u_P, u_F, d_hats, saturated in ls."""
+    k = P_K
+    l_m, l_s, al_s, beta, bmq, bmdq, gm = P[k], P[k + 1], P[k + 2], P[k + 3], P[k + 4], P[k + 5], P[k + 6]
+    inv_am, bsq, bsdq, gs, inv_as, Dl_m, bDl_s = P[k + 7], P[k + 8], P[k + 9], P[k + 10], P[k + 11], P[k + 12], P[k + 13]
+    c_1, gamma, gamma2, inv_c1g, K_P, eta_1 = P[k + 14], P[k + 15], P[k + 16], P[k + 17], P[k + 18], P[k + 19]
+    rho_1, eta_2, rho_2, K_F = P[k + 20], P[k + 21], P[k + 22], P[k + 23]
+    tm_uP, tm_uF, ts_uP, ts_uF, lim = P[k + 24], P[k + 25], P[k + 26], P[k + 27], P[k + 28]
+    e_F = f_h + beta * f_e
+    sine = P[P_SINE] != 0.0
+    cos_m = cos_s = 1.0
+    if sine:  # eqs. (7), (10), (12) with s = l sin q, J = l cos q (NominalModel.f_n)
+        alpha, D_hn, bD_en = P[P_KS], P[P_KS + 1], P[P_KS + 2]
+        sin_m, cos_m, sin_s, cos_s = math.sin(q_m), math.cos(q_m), math.sin(q_s), math.cos(q_s)
+        J_m, J_s = l_m * cos_m, l_s * cos_s
+        e_P = l_m * sin_m - al_s * sin_s
+        de_P = J_m * dq_m - alpha * J_s * dq_s
+        acc_m = J_m * (f_h * J_m + bmq * q_m + bmdq * dq_m + gm) * inv_am + l_m * sin_m * dq_m * dq_m
+        acc_s = J_s * (f_e * J_s + bsq * q_s + bsdq * dq_s + gs) * inv_as + l_s * sin_s * dq_s * dq_s
+        f_1n = alpha * acc_s - acc_m
+        f_2n = -D_hn * acc_m - bD_en * acc_s
+    else:
+        e_P = l_m * q_m - al_s * q_s
+        de_P = l_m * dq_m - al_s * dq_s
+        mt = (f_h * l_m + bmq * q_m + bmdq * dq_m + gm) * inv_am
+        st = (f_e * l_s + bsq * q_s + bsdq * dq_s + gs) * inv_as
+        f_1n = al_s * st - l_m * mt
+        f_2n = -Dl_m * mt - bDl_s * st
+
+    has_obs = P[P_HAS_OBS] != 0.0
+    zP, eP, LP = ls[LS_ZP:LS_ZP + 8], ls[LS_EP:LS_EP + 8], P[P_LP:P_LP + 8]
+    zF, eF, LF = ls[LS_ZF:LS_ZF + 8], ls[LS_EF:LS_EF + 8], P[P_LF:P_LF + 8]
+    d_P_hat = observer_estimate(P, zP, eP, LP, de_P) if has_obs else 0.0
+
+    # position loop, eqs. (26)-(27); |x|^p sign(x) written out (continuous through 0)
+    a = abs(de_P)
+    sigma = e_P + c_1 * (a**gamma if de_P >= 0.0 else -(a**gamma))
+    reach = inv_c1g * (a**gamma2 if de_P >= 0.0 else -(a**gamma2))
+    tsm = eta_1 * (sigma**rho_1 if sigma >= 0.0 else -((-sigma) ** rho_1))
+    u_P = -f_1n - d_P_hat - reach - K_P * sigma - tsm
+
+    # force loop, eq. (28), only while both contacts hold
+    in_contact = contact_h and contact_e
+    if in_contact:
+        if ls[LS_FORCE_LOOP] == 0.0 and has_obs:
+            observer_reset(P, zF, eF, LF, e_F)
+        d_F_hat = observer_estimate(P, zF, eF, LF, e_F) if has_obs else 0.0
+        tsm_F = eta_2 * (e_F**rho_2 if e_F >= 0.0 else -((-e_F) ** rho_2))
+        u_F = -f_2n - d_F_hat - tsm_F - K_F * e_F
+    else:
+        d_F_hat = u_F = 0.0
+    ls[LS_FORCE_LOOP] = 1.0 if in_contact else 0.0
+
+    tau_m = tm_uP * u_P + tm_uF * u_F
+    tau_s = ts_uP * u_P + ts_uF * u_F
+    if sine:  # the map's l becomes J = l cos q
+        tau_m /= cos_m
+        tau_s /= cos_s
+    sat = tau_m > lim or tau_m < -lim or tau_s > lim or tau_s < -lim
+    u_P_applied, u_F_applied = u_P, u_F
+    if sat:
+        tau_m = lim if tau_m > lim else (-lim if tau_m < -lim else tau_m)
+        tau_s = lim if tau_s > lim else (-lim if tau_s < -lim else tau_s)
+        u_P_applied, u_F_applied = virtual(P, tau_m, tau_s, q_m, q_s)
+    if has_obs:
+        observer_update(P, zP, eP, LP, u_P_applied + f_1n)
+        if in_contact:
+            observer_update(P, zF, eF, LF, u_F_applied + f_2n)
+    ls[LS_U_P], ls[LS_U_F], ls[LS_D_P_HAT], ls[LS_D_F_HAT] = u_P, u_F, d_P_hat, d_F_hat
+    ls[LS_SAT] = 1.0 if sat else 0.0
+    return tau_m, tau_s
+
+
+@njit
+def virtual(P, tau_m, tau_s, q_m, q_s):
+    """NominalModel.virtual: (u_P, u_F) that the torques produce, eqs. (11), (13)."""
+    a_mn, a_sn, alpha, D_hn, bD_en = P[P_VIRT], P[P_VIRT + 1], P[P_VIRT + 2], P[P_VIRT + 3], P[P_VIRT + 4]
+    if P[P_SINE] != 0.0:
+        J_m, J_s = P[P_L_M] * math.cos(q_m), P[P_L_S] * math.cos(q_s)
+    else:
+        J_m, J_s = P[P_L_M], P[P_L_S]
+    x = J_m * tau_m / a_mn
+    y = J_s * tau_s / a_sn
+    return x - alpha * y, D_hn * x + bD_en * y
+
+
+# ------------------------------------------------------------------ the loop: one physics step
+@njit
+def in_range(S, tau_m, tau_s):
+    """Every signal within the rig's range (teleop_mj.physics.plant.RANGE, bounds included): what
+    teleop_mj.sim._check_state accepts."""
+    return (-1.5 <= S[S_Q_M] <= 1.5 and -1.5 <= S[S_Q_S] <= 1.5 and -1.0 <= S[S_S_H] <= 1.0
+            and -0.05 <= S[S_S_E] <= 2.0 and -1e3 <= S[S_DQ_M] <= 1e3 and -1e3 <= S[S_DQ_S] <= 1e3
+            and -1e6 <= S[S_F_H] <= 0.0 and 0.0 <= S[S_F_E] <= 1e6 and -1e6 <= tau_m <= 1e6
+            and -1e6 <= tau_s <= 1e6)
+
+
+@njit
+def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
+    """Control step j: close the open decimated row, the measurement, the controller (or the two sites
+    and their channel), the range check, the log. False when the state left the rig's range."""
+    decim = P[P_DECIM] != 0.0
+    width = LOG_WIDTH + (6 if decim else 0)
+    q_m, dq_m, q_s, dq_s, f_h, f_e = S[S_Q_M], S[S_DQ_M], S[S_Q_S], S[S_DQ_S], S[S_F_H], S[S_F_E]
+    if decim and S[S_OPEN] != 0.0:  # close the row logged at the previous control step
+        at = (int(S[S_ROWS]) - 1) * width + LOG_WIDTH
+        LOG[at], LOG[at + 1], LOG[at + 2], LOG[at + 3], LOG[at + 4], LOG[at + 5] = dq_m, dq_s, f_h, f_e, q_m, q_s
+        S[S_OPEN] = 0.0
+    c_h, c_e = S[S_C_H] != 0.0, S[S_C_E] != 0.0
+    mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e = q_m, dq_m, q_s, dq_s, f_h, f_e
+    if P[P_NOISY] != 0.0:
+        block = int(P[P_NOISE_BLOCK])
+        w = ((j // block) % NOISE_SLOTS * block + j % block) * 6
+        mq_m, mdq_m, mq_s, mdq_s = q_m + NOISE[w], dq_m + NOISE[w + 1], q_s + NOISE[w + 2], dq_s + NOISE[w + 3]
+        mf_h, mf_e = f_h + NOISE[w + 4], f_e + NOISE[w + 5]
+    prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
+    two = P[P_TWO] != 0.0
+    bf = bb = 0
+    have_m = have_s = False
+    rq_s = rdq_s = rf_e = rc_e = rq_m = rdq_m = rf_h = rc_h = 0.0
+    if two:  # TwoSites: send, carry (a constant delay of whole control steps), compute each site's half
+        bf, bb = int(P[P_BASE_F]), int(P[P_BASE_B])
+        at = (j % (bf + 1)) * PAYLOAD
+        RF[at], RF[at + 1], RF[at + 2], RF[at + 3] = mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0
+        at = (j % (bb + 1)) * PAYLOAD
+        RB[at], RB[at + 1], RB[at + 2], RB[at + 3] = mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0
+        S[S_SENT] += 1.0
+        have_m, have_s = j >= bb, j >= bf  # a packet held at the master (from the slave), at the slave
+        if have_m:
+            at = ((j - bb) % (bb + 1)) * PAYLOAD
+            rq_s, rdq_s, rf_e, rc_e = RB[at], RB[at + 1], RB[at + 2], RB[at + 3]
+            S[S_ARR_B] += 1.0
+        if have_s:
+            at = ((j - bf) % (bf + 1)) * PAYLOAD
+            rq_m, rdq_m, rf_h, rc_h = RF[at], RF[at + 1], RF[at + 2], RF[at + 3]
+            S[S_ARR_F] += 1.0
+        tau_m, _ = law_step(P, LS[0], mq_m, mdq_m, rq_s, rdq_s, mf_h, rf_e, c_h, rc_e > 0.5)
+        _, tau_s = law_step(P, LS[1], rq_m, rdq_m, mq_s, mdq_s, rf_h, mf_e, rc_h > 0.5, c_e)
+        sat = 1.0 if (LS[0, LS_SAT] != 0.0 or LS[1, LS_SAT] != 0.0) else 0.0
+    else:
+        tau_m, tau_s = law_step(P, LS[0], mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e, c_h, c_e)
+        sat = LS[0, LS_SAT]
+    if decim:  # what the decimated log cannot tell afterwards: every control step counts
+        S[S_TV_M] += abs(tau_m - prev_m)
+        S[S_TV_S] += abs(tau_s - prev_s)
+        S[S_N_SAT] += sat
+    S[S_TAU_M], S[S_TAU_S] = tau_m, tau_s
+    if not in_range(S, tau_m, tau_s):
+        S[S_STOP] = STOP_RANGE
+        return False
+    if j % int(P[P_L]) == 0:
+        row = int(S[S_ROWS])
+        at = row * width
+        ls = LS[0]
+        vals = (S[S_T], S[S_S_H], S[S_S_REF], q_m, dq_m, q_s, dq_s, S[S_S_E], S[S_DS_E], f_h, f_e,
+                ls[LS_U_P], ls[LS_U_F], tau_m, tau_s, ls[LS_D_P_HAT], ls[LS_D_F_HAT], S[S_C_H], S[S_C_E], sat)
+        for i in range(LOG_WIDTH):
+            LOG[at + i] = vals[i]
+        if two:
+            at = row * NET_WIDTH
+            period, nan = P[P_PERIOD], math.nan
+            NET[at] = float(bb) * period if have_m else nan
+            NET[at + 1] = float(bf) * period if have_s else nan
+            NET[at + 2] = 1.0 if have_m else 0.0
+            NET[at + 3] = 1.0 if have_s else 0.0
+            NET[at + 4] = NET[at + 5] = 0.0
+            rx = (rq_s, rdq_s, rf_e, rc_e, rq_m, rdq_m, rf_h, rc_h)
+            for i in range(8):
+                NET[at + 6 + i] = rx[i] if (have_m if i < 4 else have_s) else nan
+        S[S_ROWS] = row + 1
+        S[S_OPEN] = 1.0 if decim else 0.0
+    return True
+
+
+@njit
+def control_step(P, S, LS, LOG, NET, NOISE, RF, RB, sens, ctrl, qfrc, arm):
+    """One physics step k, called where mj_step1 ends (state k sensed, before actuation): sense, control
+    every N-th step, set this step's ctrl and qfrc_applied and the next step's armature.
+
+    After a stop (S[STOP] != 0) the step is inert (no torque, no plant forces) until Python, between
+    chunks of steps, ends the run. In MODE_SENSE only the state is sensed."""
+    if S[S_MODE] == MODE_SENSE:
+        if S[S_STOP] == STOP_NONE:
+            sense(P, S, sens)
+        return
+    if S[S_STOP] != STOP_NONE or not sense(P, S, sens):
+        ctrl[0] = ctrl[1] = 0.0
+        qfrc[:] = 0.0
+        return
+    k = int(S[S_K])
+    N = int(P[P_N])
+    if k % N == 0 and not control(P, S, LS, LOG, NET, NOISE, RF, RB, k // N):
+        ctrl[0] = ctrl[1] = 0.0
+        qfrc[:] = 0.0
+        return
+    ctrl[0], ctrl[1] = S[S_TAU_M], S[S_TAU_S]
+    for i in range(4):
+        qfrc[i] = S[S_QFRC + i]
+    S[S_K] = k + 1
+    set_inertia(P, S, arm, k + 1)

@@ -1,0 +1,189 @@
+"""The compiled engine (teleop_mj.engine): the Python engine's arrays bit for bit, its exit paths, the choice."""
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from teleop_mj import errors
+from teleop_mj.control.controller import make_controller
+from teleop_mj.engine import choose, kernels
+from teleop_mj.physics import geometry as G
+from teleop_mj.physics import plant as plant_module
+from teleop_mj.physics.plant import LiftPlant
+from teleop_mj.runner import summarize
+from teleop_mj.scenario import preset
+from teleop_mj.sim import simulate
+
+LIFT = preset("lift").replace({"sim.duration": 0.3})
+NOISE = {"sensors.q_noise": 1e-4, "sensors.dq_noise": 1e-3, "sensors.f_noise": 0.5}
+DELAY = {"channel.delay": 0.002, "channel.delay_back": 0.0013}
+
+
+def _both(sc, method, *, seed=3, plant_hook=None, progress=None):
+    """(compiled, python) results of the same run, each on a fresh plant (returned for its MjData)."""
+    out = []
+    for engine in ("compiled", "python"):
+        errors.clear_stop()
+        s = sc.replace({"sim.engine": engine})
+        plant = LiftPlant(s)
+        if plant_hook:
+            plant_hook(plant)
+        r = simulate(s, method, seed=seed, plant=plant, progress=progress(plant) if progress else None)
+        assert r.engine["name"] == engine
+        out.append((r, plant))
+    return out
+
+
+def _assert_identical(rc, rp):
+    assert rc.status == rp.status and rc.message == rp.message and rc.steps == rp.steps
+    assert set(rc.signals) == set(rp.signals) and rc.network == rp.network
+    for name in rp.signals:
+        assert np.array_equal(rc.signals[name], rp.signals[name], equal_nan=True), name
+    assert rc.loop_stats == rp.loop_stats and rc.channel == rp.channel and rc.warnings == rp.warnings
+
+
+CASES = {
+    "endob": ("endob", {}),
+    "ndob": ("ndob", {}),
+    "baseline": ("baseline", {}),
+    "endob-r5": ("endob", {"observer.r": 5, "observer.o_P": 60.0, "observer.o_F": 60.0}),
+    "endob-ideal": ("endob", {"plant.kinematics": "ideal"}),
+    "ndob-ideal": ("ndob", {"plant.kinematics": "ideal"}),
+    "endob-sine": ("endob", {"nominal.kinematics": "sine"}),
+    "baseline-sine-ideal": ("baseline", {"nominal.kinematics": "sine", "plant.kinematics": "ideal"}),
+    "endob-noise": ("endob", NOISE),
+    "ndob-noise-every3-log4": ("ndob", {**NOISE, "sim.control_every": 3, "sim.log_every": 4}),
+    "endob-every2": ("endob", {"sim.control_every": 2}),
+    "endob-delay": ("endob", DELAY),
+    "ndob-delay-noise-log3": ("ndob", {**DELAY, **NOISE, "sim.log_every": 3}),
+    "baseline-delay-sine": ("baseline", {"channel.delay": 0.001, "nominal.kinematics": "sine"}),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_equals_python_bit_for_bit(case):
+    """Every logged signal, the loop statistics, the channel's and the final MjData state are equal: the control
+    callback runs where mj_step1 ends, so ctrl, qfrc_applied and the next step's armature act as in the
+    mj_step1 / sense / mj_step2 split."""
+    method, over = CASES[case]
+    (rc, pc), (rp, pp) = _both(LIFT.replace(over), method)
+    assert rp.status == "ok" and len(rp.t) > 50
+    _assert_identical(rc, rp)
+    for field in ("qpos", "qvel", "qacc", "qacc_warmstart", "sensordata", "ctrl", "qfrc_applied"):
+        assert np.array_equal(getattr(pc.data, field), getattr(pp.data, field)), field
+    assert np.array_equal(pc.model.dof_armature, pp.model.dof_armature)
+    assert (pc.k, pc.t) == (pp.k, pp.t)
+    # not a run of zeros: the contacts closed (so did the force loop) and the torques moved
+    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0 and rp["d_F_hat"].std() >= 0
+
+
+def test_a_diverged_run_stops_alike_on_both_engines():
+    """The range check in compiled code: same message, same partial arrays, status diverged."""
+    (rc, _), (rp, _) = _both(LIFT.replace({"contact.K_e": 1e11, "sim.duration": 2.0}), "endob")
+    assert rp.status == "diverged" and "f_e = " in rp.message
+    _assert_identical(rc, rp)
+
+
+def test_a_lost_contact_stops_alike_on_both_engines():
+    """The planted thin plate of tests/test_contact_depth.py: the compiled sense names the lost pair."""
+    sc = LIFT.replace({"body.M_e": 150.0, "operator.s_ref_amp": 0.3, "teleop.tau_max": 880.0, "sim.duration": 2.0,
+                       "sim.log_every": 5})
+
+    def thin_plate(plant):
+        g = plant.model.geom("body_underside")
+        g.size[2], g.pos[2] = 0.005, 0.335
+        plant.depth_holds["body"] = G.depth_holds(tuple(g.size))
+        plant.reset()
+
+    (rc, _), (rp, _) = _both(sc, "endob", plant_hook=thin_plate)
+    assert rp.status == "diverged" and "the body contact was lost" in rp.message
+    _assert_identical(rc, rp)
+
+
+def _stop_at(frac, action):
+    def make(plant):
+        def progress(f):
+            if f >= frac:
+                action(plant)
+        return progress
+    return make
+
+
+def _sigterm(plant):
+    errors.request_stop(15)
+
+
+def _warn(plant):
+    plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+
+
+def _ctrl_c(plant):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("action, status, text", [
+    (_sigterm, "interrupted", "interrupted by SIGTERM at t = "),
+    (_ctrl_c, "interrupted", "interrupted by SIGINT at t = "),
+    (_warn, "diverged", "MuJoCo warning mjWARN_BADQACC"),
+])
+def test_stops_between_chunks_keep_partial_results_alike(action, status, text):
+    """A stop request, Ctrl-C or a MuJoCo warning seen between chunks: the same partial results as the Python
+    engine, which checks at the same steps."""
+    try:
+        (rc, _), (rp, _) = _both(LIFT.replace({"sim.log_every": 3}), "endob", progress=_stop_at(0.3, action))
+    finally:
+        errors.clear_stop()
+    assert rp.status == status and text in rp.message and 0.05 < rp.t[-1] < 0.2
+    _assert_identical(rc, rp)
+    assert rc.stop_signal == rp.stop_signal
+
+
+def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
+    assert choose(LIFT, "endob")[0] == "compiled"
+    assert choose(LIFT.replace(DELAY), "ndob")[0] == "compiled"
+    for sc, ctrl, why in [
+        (LIFT, "pp", "not one of the paper's methods"),
+        (LIFT.replace({"channel.jitter": 0.001}), "endob", "jitter"),
+        (LIFT.replace({"channel.rate_hz": 1000.0}), "endob", "packet rate"),
+        (LIFT.replace({"operator.excitation": "chirp"}), "endob", "operator.excitation"),
+        (LIFT, make_controller("endob", LIFT, l_m=0.5, l_s=0.5, dt=1e-4), "Python object"),
+    ]:
+        engine, reason = choose(sc, ctrl)
+        assert engine == "python" and why in reason and reason.startswith("sim.engine = auto")
+        with pytest.raises(ValueError, match="sim.engine = compiled cannot run this: .*" + why.split()[0]):
+            choose(sc.replace({"sim.engine": "compiled"}), ctrl)
+    assert choose(LIFT.replace({"sim.engine": "python"}), "endob") == ("python", "sim.engine = python")
+    r = simulate(LIFT.replace({"sim.duration": 0.01}), "pp")
+    assert r.engine["name"] == "python" and "pp" in r.engine["reason"]
+
+
+def test_summary_json_names_the_engine_and_its_compile_time():
+    r = simulate(LIFT.replace({"sim.duration": 0.01}), "endob")
+    s = json.loads(json.dumps(summarize(r, command="test")))
+    assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"] and s["engine"]["compile_s"] >= 0
+    assert s["parameters"]["sim"]["engine"] == "auto"
+
+
+def test_a_warm_start_loads_the_cached_kernels_in_about_a_second():
+    """numba's cache=True: a fresh process loads the compiled callback instead of compiling it (cold: ~10 s)."""
+    code = ("from teleop_mj.scenario import preset; from teleop_mj.sim import simulate; "
+            "r = simulate(preset('lift').replace({'sim.duration': 0.01}), 'endob'); print(r.engine['compile_s'])")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if cold
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert float(out.stdout) < 2.0  # measured 0.3-0.6 s; 2 s leaves room for a loaded machine
+
+
+def test_the_kernels_share_the_plant_constants_and_its_contact_law():
+    assert kernels.LOST_NORMAL_Z == plant_module.LOST_NORMAL_Z
+    assert plant_module._geometric_pair is kernels.geometric_pair.py_func
+    assert plant_module._ideal_pair is kernels.ideal_pair.py_func
+    from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS
+
+    assert kernels.LOG_WIDTH == len(LOG_COLUMNS) and len(NEXT_COLUMNS) == 6
+    # Python's max(x, 0.0) kept exactly: NaN and -0.0 pass through
+    assert np.isnan(kernels.ideal_pair.py_func(1.0, np.nan, 1.0, 1.0, 0.5, 1.0)[0])
+    assert kernels.ideal_pair(1.0, -1.0, 1.0, 1.0, 0.5, 1.0)[0] == 0.0
