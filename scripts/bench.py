@@ -6,7 +6,12 @@
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
 * plant:       the plant alone per step (armature, contact law, plant terms, mj_step1/2), zero torques;
-* closed loop: one step of the full 10 s lift run (plant + controller + logging), from simulate();
+* closed loop: one step of the full 10 s lift run (plant + controller + logging), from simulate() on the
+               Python engine (sim.engine = python);
+* bare nstep:  a bare ``mj_step(m, d, nstep=N)`` on the same model (MuJoCo's own loop, no Python per step);
+* compiled:    one step of the same run on the compiled engine (sim.engine = compiled: the loop inside
+               MuJoCo's control callback), and compiled / bare nstep (the goal: <= 1.25);
+all interleaved in each repeat, so a loaded machine slows them alike;
 and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on that run:
 * recording:   write_recording's wall time as a fraction of the simulation's;
 * video:       frames per second of the whole video path (render + overlay + H.264 encode) at 640x480
@@ -74,17 +79,28 @@ def main(argv=None) -> int:
         for _ in range(n):
             mujoco.mj_step(m, d)
 
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
     def plant_only(n):
         for _ in range(n):
             plant.advance(0.0, 0.0)
 
-    best = {"bare_us": [], "plant_us": [], "closed_loop_us": [], "run_wall_s": []}
+    best = {"bare_us": [], "bare_nstep_us": [], "plant_us": [], "closed_loop_us": [], "closed_loop_compiled_us": [],
+            "run_wall_s": [], "run_wall_compiled_s": []}
+    compiled = sc.replace({"sim.engine": "compiled"})
+    compile_s = simulate(compiled.replace({"sim.duration": 0.01}), args.controller).engine["compile_s"]
     for _ in range(args.repeats):
         plant.reset()
         best["bare_us"].append(per_step(bare, 50_000) * 1e6)
         plant.reset()
+        best["bare_nstep_us"].append(per_step(bare_nstep, 100_000) * 1e6)
+        rc = simulate(compiled, args.controller)
+        best["closed_loop_compiled_us"].append(rc.wall_s / rc.steps * 1e6)
+        best["run_wall_compiled_s"].append(rc.wall_s)
+        plant.reset()
         best["plant_us"].append(per_step(plant_only, 20_000) * 1e6)
-        r = simulate(sc, args.controller)
+        r = simulate(sc.replace({"sim.engine": "python"}), args.controller)
         best["closed_loop_us"].append(r.wall_s / r.steps * 1e6)
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
@@ -102,6 +118,10 @@ def main(argv=None) -> int:
             out[f"peak_rss_MB_lift_cycles_{cycles}"] = _peak_rss_mb(cycles)
         out["peak_rss_MB_lift_cycles_3_undecimated"] = _peak_rss_mb(3, log_every=1)
     out["closed_loop_over_bare"] = out["closed_loop_us"] / out["bare_us"]
+    out["compiled_over_bare_nstep"] = out["closed_loop_compiled_us"] / out["bare_nstep_us"]
+    out["python_over_bare_nstep"] = out["closed_loop_us"] / out["bare_nstep_us"]
+    out["compiled_realtime_factor"] = sc.sim.duration / out["run_wall_compiled_s"]
+    out["jit_load_s"] = compile_s
     out["plant_over_bare"] = out["plant_us"] / out["bare_us"]
     out["realtime_factor"] = sc.sim.duration / out["run_wall_s"]
     out.update(scenario=args.scenario, controller=args.controller, dt=sc.sim.dt, duration=sc.sim.duration,

@@ -102,6 +102,24 @@ def callback():
     return cb, dt
 
 
+def _callback_shielded():
+    """``callback()`` with Ctrl-C recorded as a stop request (teleop_mj.errors) while numba compiles or loads:
+    the run's first check then stops it cleanly (status interrupted), as a Ctrl-C inside the loop does."""
+    import signal
+    import threading
+
+    from teleop_mj.errors import request_stop
+
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        return callback()
+    old = signal.signal(signal.SIGINT, request_stop)
+    try:
+        return callback()
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 # ------------------------------------------------------------------ what the engine covers
 def uncovered(scenario, controller, plant) -> str:
     """Why the compiled engine cannot run this, or "" when it can."""
@@ -174,7 +192,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     from teleop_mj.result import LOG_COLUMNS, Result
     from teleop_mj.sim import NOISE_BLOCK, WARNING_CHECK, Diverged, _channel_hint, _check_state
 
-    cb, compile_s = callback()
+    cb, compile_s = _callback_shielded()
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
