@@ -187,3 +187,20 @@ def test_the_kernels_share_the_plant_constants_and_its_contact_law():
     # Python's max(x, 0.0) kept exactly: NaN and -0.0 pass through
     assert np.isnan(kernels.ideal_pair.py_func(1.0, np.nan, 1.0, 1.0, 0.5, 1.0)[0])
     assert kernels.ideal_pair(1.0, -1.0, 1.0, 1.0, 0.5, 1.0)[0] == 0.0
+
+
+def test_a_python_run_during_a_compiled_one_is_not_touched_by_its_callback():
+    """MuJoCo's control callback is global: while a compiled run has it registered, another run's mj_step1 calls
+    it too, and it must leave that mjData alone (here a Python-engine run started from the progress bar)."""
+    short = LIFT.replace({"sim.duration": 0.05, "sim.engine": "python"})
+    inner = []
+
+    def progress(frac):
+        if not inner:
+            inner.append(simulate(short, "endob"))
+
+    outer = simulate(LIFT.replace({"sim.duration": 0.05}), "endob", progress=progress)
+    alone = simulate(short, "endob")
+    assert outer.engine["name"] == "compiled" and inner[0].engine["name"] == "python"
+    _assert_identical(inner[0], alone)
+    _assert_identical(outer, simulate(LIFT.replace({"sim.duration": 0.05}), "endob"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 import time
 import types as pytypes
 
@@ -31,7 +32,8 @@ from teleop_mj.control.controller import BilateralTSM, Measurement
 from teleop_mj.control.observer import ENDOB3
 from teleop_mj.engine import kernels as K
 
-_TABLE = 24  # addresses of P, S, LS, LOG, NET, NOISE, RF, RB, sensordata, ctrl, qfrc_applied, armature; their sizes
+# addresses of P, S, LS, LOG, NET, NOISE, RF, RB, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
+_TABLE = 25
 
 
 def _build_callback():
@@ -79,7 +81,9 @@ def _build_callback():
         a = slot[0]
         if a == 0:
             return
-        tab = carray(_i64(a), 24)
+        tab = carray(_i64(a), 25)
+        if _addr(d) != tab[24]:  # another run's mjData (a Python-engine run in another thread): not ours
+            return
         K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]),
                        carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[15]),
                        carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]), carray(_f64(tab[6]), tab[18]),
@@ -90,6 +94,7 @@ def _build_callback():
 
 
 _CALLBACK: dict = {}
+_RUNNING = threading.Lock()
 
 
 def callback():
@@ -106,7 +111,6 @@ def _callback_shielded():
     """``callback()`` with Ctrl-C recorded as a stop request (teleop_mj.errors) while numba compiles or loads:
     the run's first check then stops it cleanly (status interrupted), as a Ctrl-C inside the loop does."""
     import signal
-    import threading
 
     from teleop_mj.errors import request_stop
 
@@ -221,7 +225,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
-    table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays], dtype=np.int64)
+    table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays] + [d._address], dtype=np.int64)
     assert len(table) == _TABLE and d.sensordata.size == 22
 
     rng = np.random.default_rng(seed)
@@ -260,6 +264,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
 
     k = 0
     wall0 = time.perf_counter()
+    _RUNNING.acquire()  # MuJoCo's control callback is one per process: one compiled run at a time
     cb.ctypes(None, ctypes.c_void_p(table.ctypes.data))
     mujoco.set_mjcb_control(cb.ctypes)
     try:
@@ -302,6 +307,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     finally:
         mujoco.set_mjcb_control(None)
         cb.ctypes(None, None)
+        _RUNNING.release()
     wall = time.perf_counter() - wall0
     sync_plant()
     rows_n = int(S[K.S_ROWS])
