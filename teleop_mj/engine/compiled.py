@@ -36,8 +36,7 @@ from teleop_mj.engine import kernels as K
 _TABLE = 25
 
 
-def _build_callback():
-    import numba
+if K.numba is not None:
     from llvmlite import ir
     from numba import carray, types
     from numba.extending import intrinsic
@@ -73,24 +72,28 @@ def _build_callback():
             return builder.ptrtoint(args[0], ir.IntType(64))
         return types.int64(types.voidptr), codegen
 
-    def callback(m, d):
-        slot = _slot()
-        if _addr(m) == 0:  # registration: d carries the table's address (0 to forget it)
-            slot[0] = _addr(d)
-            return
-        a = slot[0]
-        if a == 0:
-            return
-        tab = carray(_i64(a), 25)
-        if _addr(d) != tab[24]:  # another run's mjData (a Python-engine run in another thread): not ours
-            return
-        K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]),
-                       carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[15]),
-                       carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]), carray(_f64(tab[6]), tab[18]),
-                       carray(_f64(tab[7]), tab[19]), carray(_f64(tab[8]), tab[20]), carray(_f64(tab[9]), tab[21]),
-                       carray(_f64(tab[10]), tab[22]), carray(_f64(tab[11]), tab[23]))
 
-    return numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True)(callback)
+def _callback(m, d):
+    """The body of the cfunc (module level, no closure: numba's cache key is then the same in every process)."""
+    slot = _slot()
+    if _addr(m) == 0:  # registration: d carries the table's address (0 to forget it)
+        slot[0] = _addr(d)
+        return
+    a = slot[0]
+    if a == 0:
+        return
+    tab = carray(_i64(a), 25)
+    if _addr(d) != tab[24]:  # another run's mjData (a Python-engine run in another thread): not ours
+        return
+    K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]),
+                   carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[15]),
+                   carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]), carray(_f64(tab[6]), tab[18]),
+                   carray(_f64(tab[7]), tab[19]), carray(_f64(tab[8]), tab[20]), carray(_f64(tab[9]), tab[21]),
+                   carray(_f64(tab[10]), tab[22]), carray(_f64(tab[11]), tab[23]))
+
+
+def _build_callback():
+    return K.numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True)(_callback)
 
 
 _CALLBACK: dict = {}
