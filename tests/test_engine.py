@@ -165,16 +165,18 @@ def test_summary_json_names_the_engine_and_its_compile_time():
     r = simulate(LIFT.replace({"sim.duration": 0.01}), "endob")
     s = json.loads(json.dumps(summarize(r, command="test")))
     assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"] and s["engine"]["compile_s"] >= 0
+    assert s["engine"]["jit"] in ("compiled", "cached", "loaded")
     assert s["parameters"]["sim"]["engine"] == "auto"
 
 
 def test_a_warm_start_loads_the_cached_kernels_in_about_a_second():
     """numba's cache=True: a fresh process loads the compiled callback instead of compiling it (cold: ~10 s)."""
     code = ("from teleop_mj.scenario import preset; from teleop_mj.sim import simulate; "
-            "r = simulate(preset('lift').replace({'sim.duration': 0.01}), 'endob'); print(r.engine['compile_s'])")
+            "r = simulate(preset('lift').replace({'sim.duration': 0.01}), 'endob'); print(r.engine['compile_s'], r.engine['jit'])")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if cold
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
-    assert float(out.stdout) < 2.0  # measured 0.3-0.6 s; 2 s leaves room for a loaded machine
+    seconds, jit = out.stdout.split()
+    assert jit == "cached" and float(seconds) < 2.0  # measured 0.3-0.4 s; 2 s leaves room for a loaded machine
 
 
 def test_the_kernels_share_the_plant_constants_and_its_contact_law():

@@ -101,13 +101,13 @@ _RUNNING = threading.Lock()
 
 
 def callback():
-    """(the cfunc, seconds it took to compile or load from numba's cache in this process; 0 after)."""
+    """(the cfunc, {"compile_s": seconds to compile it or load it from numba's cache in this process (0 once
+    loaded), "jit": "compiled" | "cached" | "loaded"})."""
     if "cb" in _CALLBACK:
-        return _CALLBACK["cb"], 0.0
+        return _CALLBACK["cb"], {"compile_s": 0.0, "jit": "loaded"}
     t0 = time.perf_counter()
     _CALLBACK["cb"] = cb = _build_callback()
-    _CALLBACK["compile_s"] = dt = time.perf_counter() - t0
-    return cb, dt
+    return cb, {"compile_s": time.perf_counter() - t0, "jit": "cached" if cb.cache_hits else "compiled"}
 
 
 def _callback_shielded():
@@ -199,7 +199,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     from teleop_mj.result import LOG_COLUMNS, Result
     from teleop_mj.sim import NOISE_BLOCK, WARNING_CHECK, Diverged, _channel_hint, _check_state
 
-    cb, compile_s = _callback_shielded()
+    cb, jit = _callback_shielded()
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
@@ -335,7 +335,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
         result.loop_stats = {"tau_m_total_variation": S[K.S_TV_M] - first[0],
                              "tau_s_total_variation": S[K.S_TV_S] - first[1],
                              "saturated_fraction": S[K.S_N_SAT] / n_ctrl}
-    result.engine = {"name": "compiled", "reason": reason, "compile_s": compile_s}
+    result.engine = {"name": "compiled", "reason": reason, **jit}
     return result
 
 
