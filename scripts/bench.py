@@ -99,7 +99,7 @@ def main(argv=None) -> int:
         best["closed_loop_compiled_us"].append(rc.wall_s / rc.steps * 1e6)
         best["run_wall_compiled_s"].append(rc.wall_s)
         plant.reset()
-        best["plant_us"].append(per_step(plant_only, 20_000) * 1e6)
+        best["plant_us"].append(per_step(plant_only, 10_000) * 1e6)  # 1 s: at zero torque the hand goes through the pad at 1.8 s
         r = simulate(sc.replace({"sim.engine": "python"}), args.controller)
         best["closed_loop_us"].append(r.wall_s / r.steps * 1e6)
         best["run_wall_s"].append(r.wall_s)

@@ -93,7 +93,7 @@ def _callback(m, d):
 
 
 def _build_callback():
-    return K.numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True)(_callback)
+    return K.numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True, error_model="numpy")(_callback)
 
 
 _CALLBACK: dict = {}

@@ -26,7 +26,8 @@ import numpy as np
 try:
     import numba
 
-    njit = numba.njit(cache=True)
+    # error_model="numpy": IEEE division (no zero checks; none of the kernels divides by a possible 0)
+    njit = numba.njit(cache=True, error_model="numpy")
 except ImportError:  # the Python engine runs without numba; the compiled engine says it is missing
     numba = None
 
