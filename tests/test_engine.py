@@ -206,3 +206,13 @@ def test_a_python_run_during_a_compiled_one_is_not_touched_by_its_callback():
     assert outer.engine["name"] == "compiled" and inner[0].engine["name"] == "python"
     _assert_identical(inner[0], alone)
     _assert_identical(outer, simulate(LIFT.replace({"sim.duration": 0.05}), "endob"))
+
+
+def test_cli_refuses_sim_engine_compiled_it_cannot_cover_before_simulating(tmp_path, capsys):
+    from teleop_mj.cli import main
+
+    code = main(["run", "--controller", "pp", "--set", "sim.engine=compiled", "--out", str(tmp_path / "r"),
+                 "--no-video", "--no-rerun", "--no-figures", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "sim.engine = compiled cannot run this" in err
+    assert not (tmp_path / "r").exists()
