@@ -65,6 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
     ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
+    ap.add_argument("--against", metavar="TREE", help="also time the 10 s run's loop in another source tree of"
+                    " teleop_mj (e.g. `git worktree add /tmp/old REV`), interleaved with this tree's Python engine")
     args = ap.parse_args(argv)
     if args.video_only:
         out = video_fps(preset(args.scenario), args.controller, args.repeats, args.video_seconds)
@@ -104,6 +106,8 @@ def main(argv=None) -> int:
         best["closed_loop_us"].append(r.wall_s / r.steps * 1e6)
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
+    if args.against:
+        out.update(against(args.against, args.scenario, args.controller, args.repeats))
     if args.artifacts:
         import tempfile
 
@@ -128,6 +132,22 @@ def main(argv=None) -> int:
                mujoco=mujoco.__version__, python=sys.version.split()[0])
     _report(out, args.json)
     return 0
+
+
+def against(tree: str, scenario: str, controller: str, repeats: int) -> dict:
+    """The 10 s run's loop wall time in ``tree`` and here (Python engine), each in a fresh process, alternated."""
+    here = str(Path(__file__).resolve().parents[1])
+    code = ("import sys; from teleop_mj.scenario import preset; from teleop_mj.sim import simulate; sc = preset(sys.argv[1]);"
+            " sc = sc.replace({'sim.engine': 'python'}) if 'engine' in sc.sim.__dataclass_fields__ else sc;"
+            " print(simulate(sc, sys.argv[2]).wall_s)")
+    walls: dict[str, list[float]] = {"here": [], "there": []}
+    for _ in range(repeats):
+        for name, path in (("there", tree), ("here", here)):
+            proc = subprocess.run([sys.executable, "-c", code, scenario, controller], capture_output=True, text=True,
+                                  check=True, cwd=path, env={**__import__("os").environ, "PYTHONPATH": path})
+            walls[name].append(float(proc.stdout.split()[-1]))
+    return {"run_wall_s_here": min(walls["here"]), "run_wall_s_against": min(walls["there"]),
+            "here_over_against": min(walls["here"]) / min(walls["there"])}
 
 
 def video_fps(sc, controller: str, repeats: int, seconds: float) -> dict:

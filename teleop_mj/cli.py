@@ -172,14 +172,6 @@ def resolve_scenario(args) -> scenario_mod.Scenario:
     return sc.replace(overrides)
 
 
-def _label(controller: str) -> str:
-    """A controller as a folder name: a plugin spec like path/to/file.py:factory becomes file-factory."""
-    if ":" not in controller:
-        return controller
-    where, _, attr = controller.rpartition(":")
-    return f"{Path(where).stem or where.rsplit('.', 1)[-1]}-{attr}"
-
-
 def _default_out(scenario_name: str, what: str) -> Path:
     return Path("runs") / f"{scenario_name}-{what}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
@@ -213,7 +205,7 @@ def cmd_run(args, argv) -> int:
 
     sc = resolve_scenario(args)
     registry.check(args.controller, sc, seed=args.seed)
-    out = args.out or _default_out(sc.name, _label(args.controller))
+    out = args.out or _default_out(sc.name, runner.folder_name(args.controller))
     check_out(out, force=args.force)
     art = dataclasses.replace(resolve_artifacts(args), show_progress=progress_wanted(args.quiet))
     show = progress_wanted(args.quiet) and sc.sim.duration >= 2.0

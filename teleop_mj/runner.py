@@ -160,6 +160,15 @@ def table(summaries: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def folder_name(controller: str) -> str:
+    """A controller as a folder name: a plugin spec like path/to/file.py:factory becomes file-factory."""
+    if ":" not in controller:
+        return controller
+    where, _, attr = controller.rpartition(":")
+    stem = Path(where).stem if where.endswith(".py") else where.rsplit(".", 1)[-1]
+    return f"{stem}-{attr}"
+
+
 def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: int, command: str,
             art: Artifacts = NONE, on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
     """One run per controller in out/<controller>/ (both cores), comparison.json and .md, and the
@@ -186,9 +195,9 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
     with Staging(out, force=force) as tmp:
         jobs = []
         for c in controllers:
-            (tmp / c).mkdir()
+            (tmp / folder_name(c)).mkdir()
             # live viewers take the comparison's one recording, not each run's
-            jobs.append((scenario, c, seed, str(tmp / c), command, dataclasses.replace(art, spawn=False, connect=None, show_progress=False)))
+            jobs.append((scenario, c, seed, str(tmp / folder_name(c)), command, dataclasses.replace(art, spawn=False, connect=None, show_progress=False)))
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
         # spawn, not fork: a forked child can inherit a lock held by a thread of the parent (rerun's,
@@ -216,7 +225,7 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
                             os.kill(proc.pid, signal.SIGTERM)
         for c in controllers:
             if c not in summaries:
-                shutil.rmtree(tmp / c, ignore_errors=True)
+                shutil.rmtree(tmp / folder_name(c), ignore_errors=True)
         ordered = {c: summaries.pop(c) for c in controllers if c in summaries}
         summaries.update(ordered)
         comparison = {"command": command, "scenario": scenario.name, "seed": seed, "controllers": controllers,
@@ -226,7 +235,7 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
                       "realtime_factor": {c: s["realtime_factor"] for c, s in summaries.items()}}
         write_json(tmp / "comparison.json", comparison)
         if stopped is None:
-            results = {c: Result.load(tmp / c) for c in summaries if summaries[c]["status"] != "interrupted"}
+            results = {c: Result.load(tmp / folder_name(c)) for c in summaries if summaries[c]["status"] != "interrupted"}
             made: dict = {}
             try:
                 write_compare_artifacts(tmp, results, art, made=made)

@@ -147,3 +147,40 @@ def test_site_halves_are_joined_by_the_channel():
 
     c = build(EXAMPLE, SHORT.replace({"channel.delay": 2e-3}), l_m=0.5, l_s=0.5, dt=1e-4)
     assert isinstance(c, TwoSites) and c.forward.delay == 2e-3
+
+
+def test_an_installed_plugin_is_found_by_its_entry_point(tmp_path, monkeypatch, capsys):
+    """A distribution that declares teleop_mj.controllers = {mine = pkg:factory} is named by 'mine'."""
+    pkg = tmp_path / "site"
+    (pkg / "my_plugin_pkg").mkdir(parents=True)
+    (pkg / "my_plugin_pkg" / "__init__.py").write_text(
+        "from importlib.machinery import SourceFileLoader\n"
+        f"factory = SourceFileLoader('myc', {str(ROOT / 'scripts' / 'my_controller.py')!r}).load_module().factory\n")
+    dist = pkg / "my_plugin_pkg-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-plugin-pkg\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[teleop_mj.controllers]\nmine = my_plugin_pkg:factory\n")
+    monkeypatch.syspath_prepend(str(pkg))
+    assert "mine" in plugins.installed()
+    from teleop_mj.cli import main
+
+    assert main(["controllers"]) == 0
+    assert "mine       my_plugin_pkg:factory" in capsys.readouterr().out
+    r = tm.simulate(SHORT, "mine")
+    assert r.status == "ok" and r.network  # two site halves, over the (wire) channel
+
+
+def test_compare_mixes_built_in_names_and_a_plugin(tmp_path, capsys):
+    from teleop_mj.cli import main
+
+    out = tmp_path / "cmp"
+    code = main(["compare", "--controllers", f"endob,{EXAMPLE}", "--duration", "0.3", "--no-video", "--no-rerun",
+                 "--no-figures", "--quiet", "--out", str(out)])
+    assert code == 0
+    import json
+
+    comparison = json.loads((out / "comparison.json").read_text())
+    assert comparison["status"] == {"endob": "ok", EXAMPLE: "ok"}
+    # each run in its own folder inside --out, a plugin spec made a folder name (never a path elsewhere)
+    assert (out / "endob" / "summary.json").exists() and (out / "my_controller-factory" / "summary.json").exists()
+    assert not (ROOT / "scripts" / "my_controller.py:factory").exists()
