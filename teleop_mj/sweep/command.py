@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from teleop_mj.errors import Interrupted
-from teleop_mj.sweep import executors, figure, spec
+from teleop_mj.sweep import executors, spec
 from teleop_mj.sweep.points import KEEP, expand
 from teleop_mj.sweep.table import NAME, Table, read
 
@@ -130,6 +130,8 @@ def run(args, argv) -> int:
         table.compact({p.key: {"index": p.index, **dict(p.values)} for p in points})
         keys = {p.key for p in points}
         rows = [r for r in table.done.values() if r["point"] in keys]
+        from teleop_mj.sweep import figure  # matplotlib: only when the figure is drawn
+
         why = figure.draw(sweep, table.header, rows, out / figure.NAME)
     counts: dict[str, int] = {}
     for r in rows:
