@@ -118,6 +118,7 @@ def test_bisection_finds_the_threshold_on_a_log_scale():
     (["--damping", "-1"], "contact.D_e"),
     (["--set", "operator.exc_f_hi=0.5"], "operator.exc_f_hi"),
     (["--jobs", "0"], "--jobs"),
+    (["--seed", "-1"], "--seed -1: must be a whole number >= 0"),
 ])
 def test_bad_input_is_refused_before_simulating(argv, words, tmp_path):
     with pytest.raises(ValueError, match=words.replace(".", r"\.")):

@@ -98,6 +98,8 @@ def run(args, argv) -> int:
     from teleop_mj import runner
     from teleop_mj.outputs.folders import Staging, check_out, write_json
 
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed}: must be a whole number >= 0")
     sc = _scenario(args)
     names = _controllers(args.controllers)
     dampings = [] if args.no_zwidth else _damping(args.damping, sc)
