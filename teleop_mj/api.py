@@ -8,7 +8,7 @@
     tm.Result.load("runs/my-run")
 
 Units are SI throughout: times in s, positions in m, angles in rad, forces in N, torques in N m.
-The command line (teleop_mj.cli) is a thin layer over these functions.
+The command line (teleop_mj.cli) runs the same code: these wrap teleop_mj.sim and teleop_mj.runner.
 """
 
 from __future__ import annotations
