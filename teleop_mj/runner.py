@@ -137,6 +137,9 @@ TABLE = (
     ("f_e_max_N", "N"), ("tau_m_absmax", "N m"), ("tau_s_absmax", "N m"), ("tau_m_total_variation", "N m"),
     ("tau_s_total_variation", "N m"), ("saturated_fraction", "-"),
 )
+# shown only when a run has two sites: the network as the sites saw it
+NETWORK_TABLE = (("rx_age_max_m_s", "s"), ("rx_age_max_s_s", "s"), ("lost_ms", "-"), ("lost_sm", "-"),
+                 ("E_net_min_J", "J"), ("tdpa_active_fraction_m", "-"), ("tdpa_active_fraction_s", "-"))
 
 
 def fmt(v) -> str:
@@ -152,7 +155,8 @@ def table(summaries: dict[str, dict]) -> str:
     names = list(summaries)
     lines = ["| metric | unit | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     lifted = any(summaries[n]["metrics"].get("lift_off_s") is not None for n in names)
-    for key, unit in TABLE:
+    network = any("rx_age_max_m_s" in summaries[n]["metrics"] for n in names)
+    for key, unit in TABLE + (NETWORK_TABLE if network else ()):
         if not lifted:  # the body never lifted (e.g. the paper scenario): the steady window instead
             key = key.replace("_lifted", "_steady")
         lines.append(f"| {key} | {unit} | " + " | ".join(fmt(summaries[n]["metrics"].get(key)) for n in names) + " |")

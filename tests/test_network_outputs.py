@@ -55,3 +55,12 @@ def test_the_overlay_shows_the_delay(lossy):
     lines = _overlay_lines(None, lossy, np.array([0, len(lossy.t) - 1]))
     assert lines[0][-2:] == ["delay m<-s     0 ms", "delay s<-m     0 ms"]  # nothing received yet at t = 0
     assert int(lines[1][-1].split()[2]) >= 10
+
+
+def test_the_cli_table_shows_the_network_only_for_two_sites(lossy):
+    from teleop_mj.runner import summarize, table
+
+    two = table({"pf": summarize(lossy, command="x")})
+    assert "| E_net_min_J | J |" in two and "| rx_age_max_m_s | s |" in two
+    wire = simulate(preset("lift").replace({"sim.duration": 0.05}), "endob")
+    assert "E_net_min_J" not in table({"endob": summarize(wire, command="x")})
