@@ -284,10 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     clear_stop()
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, request_stop) if main_thread else None
-    debug = "--debug" in argv[:1]
+    debug = "--debug" in argv  # anywhere: before or after the subcommand
     try:
-        args = build_parser().parse_args(argv)
-        debug = args.debug
+        args = build_parser().parse_args([a for a in argv if a != "--debug"] if debug else argv)
+        debug = debug or args.debug
         if args.command == "scenarios":
             print(scenario_mod.describe())
             return EXIT_OK

@@ -147,7 +147,8 @@ def _coerce(section: str, name: str, value: Any, from_text: bool) -> Any:
         if from_text and isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
             value = value.lower() in ("true", "1", "yes")
         if not isinstance(value, bool):
-            raise ValueError(f"{key} = {value!r}: must be true or false")
+            raise ValueError(f"{key} = {value!r}: must be true or false"
+                             + (" (or 1/0, yes/no)" if from_text else ""))
         return value
     kind = "float" if f.type == "float | None" else f.type
     if from_text and kind != "str":

@@ -61,8 +61,9 @@ def test_readme_session_runs_as_written(tmp_path):
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     start = text.index("<!-- api-session -->")
     block = text[text.index("```python", start) + len("```python"): text.index("```", text.index("```python", start) + 9)]
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(block)], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=300)
+    (tmp_path / "session.py").write_text(textwrap.dedent(block))  # as a user would: saved to a file and run
+    proc = subprocess.run([sys.executable, "session.py"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
@@ -154,8 +155,9 @@ def test_an_installed_plugin_is_found_by_its_entry_point(tmp_path, monkeypatch, 
     pkg = tmp_path / "site"
     (pkg / "my_plugin_pkg").mkdir(parents=True)
     (pkg / "my_plugin_pkg" / "__init__.py").write_text(
-        "from importlib.machinery import SourceFileLoader\n"
-        f"factory = SourceFileLoader('myc', {str(ROOT / 'scripts' / 'my_controller.py')!r}).load_module().factory\n")
+        "import importlib.util\n"
+        f"_spec = importlib.util.spec_from_file_location('myc', {str(ROOT / 'scripts' / 'my_controller.py')!r})\n"
+        "_mod = importlib.util.module_from_spec(_spec)\n_spec.loader.exec_module(_mod)\nfactory = _mod.factory\n")
     dist = pkg / "my_plugin_pkg-1.0.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-plugin-pkg\nVersion: 1.0\n")
@@ -184,3 +186,19 @@ def test_compare_mixes_built_in_names_and_a_plugin(tmp_path, capsys):
     # each run in its own folder inside --out, a plugin spec made a folder name (never a path elsewhere)
     assert (out / "endob" / "summary.json").exists() and (out / "my_controller-factory" / "summary.json").exists()
     assert not (ROOT / "scripts" / "my_controller.py:factory").exists()
+
+
+def test_your_own_controller_in_a_sweep_and_in_transparency(tmp_path):
+    from teleop_mj.analysis import command as transparency_command
+    from teleop_mj.sweep import spec
+
+    (tmp_path / "s.toml").write_text(f'controllers = ["endob", "{EXAMPLE}"]\n[set]\n"sim.duration" = 0.2\n')
+    sweep = spec.load(tmp_path / "s.toml")
+    assert EXAMPLE in sweep.controllers
+    (tmp_path / "bad.py").write_text("def factory(:\n")
+    (tmp_path / "b.toml").write_text(f'controllers = ["{tmp_path / "bad.py"}:factory"]\n')
+    with pytest.raises(ValueError, match="cannot be imported: SyntaxError"):
+        spec.load(tmp_path / "b.toml")
+    assert transparency_command._controllers(f"endob,{EXAMPLE}", SHORT) == ["endob", EXAMPLE]
+    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+        transparency_command._controllers("endob,nope", SHORT)

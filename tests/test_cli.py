@@ -118,6 +118,7 @@ def test_an_empty_existing_out_is_fine(tmp_path, capsys):
     (["run", "--set", "channel.rate_hz=300"], "channel.rate_hz = 300 Hz does not divide the control rate 10000 Hz"),
     (["run", "--set", "passivity.tdpa=true"], "passivity.tdpa = true with controller 'endob'"),
     (["run", "--controller", "wave", "--set", "wave.b=0"], "wave.b = 0.0: must be > 0"),
+    (["run", "--set", "passivity.tdpa=on"], "passivity.tdpa = 'on': must be true or false (or 1/0, yes/no)"),
     (["run", "--controller", "wave", "--set", "wave.b=-5"], "wave.b = -5.0: must be > 0"),
     (["walk"], "invalid choice: 'walk'"),
     ([], "the following arguments are required"),
@@ -255,3 +256,10 @@ def test_python_dash_m_entry_point(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "teleop-mj: error: sim.dt = 'x': must be a number"
+
+
+def test_debug_after_the_subcommand_shows_the_traceback(tmp_path):
+    from teleop_mj.cli import main
+
+    with pytest.raises(ValueError, match="channel.delay = 'abc': must be a number"):
+        main(["run", "--set", "channel.delay=abc", "--debug", "--out", str(tmp_path / "x")])

@@ -64,3 +64,14 @@ def test_the_cli_table_shows_the_network_only_for_two_sites(lossy):
     assert "| E_net_min_J | J |" in two and "| rx_age_max_m_s | s |" in two
     wire = simulate(preset("lift").replace({"sim.duration": 0.05}), "endob")
     assert "E_net_min_J" not in table({"endob": summarize(wire, command="x")})
+
+
+def test_a_network_figure_without_energies_draws_no_empty_legend():
+    """A user's site halves have no passivity observers: no E_net, and no matplotlib warning about it."""
+    import warnings
+
+    r = simulate(preset("lift").replace({"sim.duration": 0.1, "channel.delay": 0.002}), "endob")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = figures.network_figure({"endob": r})
+    assert fig is not None and fig.axes[0].get_legend() is None

@@ -59,13 +59,17 @@ def _scenario(args):
     return sc
 
 
-def _controllers(text: str) -> list[str]:
-    from teleop_mj.control.registry import CONTROLLERS
+def _controllers(text: str, scenario) -> list[str]:
+    from teleop_mj.control import registry
 
     names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in CONTROLLERS]
-    if bad or not names:
-        raise ValueError(f"--controllers {text!r}: each must be one of {', '.join(CONTROLLERS)}")
+    if not names:
+        raise ValueError(f"--controllers {text!r}: name at least one (see `teleop-mj controllers`)")
+    for c in names:  # built-in or your own: an unknown or broken one is refused here, naming it
+        try:
+            registry.check(c, scenario)
+        except ValueError as exc:
+            raise ValueError(f"--controllers {text!r}: {exc}") from None
     if len(set(names)) != len(names):
         raise ValueError(f"--controllers {text!r}: each controller once")
     return names
@@ -101,7 +105,7 @@ def run(args, argv) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed {args.seed}: must be a whole number >= 0")
     sc = _scenario(args)
-    names = _controllers(args.controllers)
+    names = _controllers(args.controllers, sc)
     dampings = [] if args.no_zwidth else _damping(args.damping, sc)
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: must be >= 1")

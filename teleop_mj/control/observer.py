@@ -69,6 +69,8 @@ def euler_problem(oT: float, r: int) -> str:
     if oT > 1.0:
         why = f"its pole 1 - oT = {1.0 - oT:.3g} is negative (the error alternates in sign every step)"
         amp = euler_transient(oT, r)
+        if amp == math.inf:  # |1 - oT| >= 1: the discrete observer is unstable outright
+            return why + " and the error does not decay (the discrete observer is unstable)"
         return why + (f" and it amplifies an initial estimate error {amp:.3g}x" if amp > 1.0 else "")
     return f"it amplifies an initial estimate error {euler_transient(oT, r):.3g}x (the continuous observer: 1x)"
 

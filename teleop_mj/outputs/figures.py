@@ -276,7 +276,7 @@ def network_figure(results: dict) -> Figure | None:
     ax_a.set_title("Age of the remote data each site holds")
     ax_a.set_xlabel("t [s]")
     for ax in (ax_e, ax_d, ax_a):
-        if ax.lines:
+        if ax.get_legend_handles_labels()[1]:  # the zero line has no label: no empty legend (and no warning)
             ax.legend(fontsize="x-small", ncol=3, loc="best")
     first = next(iter(nets.values()))
     ch = first.scenario.channel
