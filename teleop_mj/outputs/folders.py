@@ -109,8 +109,9 @@ def check_out(out: Path, *, force: bool, reserved: bool = False) -> None:
                 raise OutputError(f"--out {out} exists and is not empty: choose another folder or pass --force to"
                                   " replace it")
             if not any((out / m).exists() for m in RESULT_MARKERS):
-                raise OutputError(f"--out {out} is not empty and holds no teleop_mj results (no summary.json or"
-                                  " comparison.json): --force replaces only earlier results; choose another folder")
+                raise OutputError(f"--out {out} is not empty and holds no teleop_mj results (no"
+                                  f" {', '.join(RESULT_MARKERS)}): --force replaces only earlier results; choose"
+                                  " another folder")
         if not _writable(out):  # the results are staged inside it
             raise OutputError(f"--out {out}: cannot write in {out}: choose a writable folder")
         return
