@@ -7,6 +7,7 @@ Runs the `lift` scenario (10 s) for each controller (the two directions' delays 
 round trip):
 * the sweep: the paper's methods at round trips PAPER_RTS_MS (0.2 ms: one control step each way), the
   classic architectures at CLASSIC_RTS_MS, with and without TDPA;
+* the paper's methods at COMPUTE_RTS_MS with sim.compute_delay = 1;
 * the lossy case (20 ms round trip + 10 ms jitter + 10 % loss) over SEEDS, LOSSY_PAPER and the classic
   architectures with and without TDPA;
 * the reduced packet rates RATES_HZ at RATE_RTS_MS, the classic architectures with and without TDPA.
@@ -34,14 +35,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-PAPER = ("endob", "ndob", "baseline")
+PAPER = ("endob", "ndob", "baseline", "endob-applied", "ndob-applied")  # the splits and the causal splits
 CLASSIC = ("pp", "pf", "4ch", "wave")
 PAPER_RTS_MS = (0, 0.2, 2, 10, 20, 50, 100, 200, 500, 1000)
 CLASSIC_RTS_MS = (0, 20, 100, 1000)  # trimmed (no 2, 10, 50, 200, 500 ms): a Python-engine run takes ~30 s here
 LOSSY = {"channel.delay": 0.01, "channel.jitter": 0.01, "channel.loss": 0.1}
 LOSSY_LABEL = "20 ms + jitter 10 ms + 10 % loss"
 SEEDS = (0, 1, 2, 3, 4)
-LOSSY_PAPER = ("endob",)  # the Python engine runs a lossy channel: one paper method, to fit the time
+LOSSY_PAPER = PAPER
+COMPUTE_RTS_MS = (0, 0.2, 2, 10, 20, 100)  # the paper's methods with sim.compute_delay = 1 (one sample
+# between sensing and actuation, as in a real digital controller)
 RATES_HZ = (100.0, 10.0)
 RATE_RTS_MS = (0,)
 OSC_F_MIN = 1.0  # Hz: below it, tau_s follows the lift itself (the load, the operator's path)
@@ -68,6 +71,10 @@ def cases(duration: float) -> list[dict]:
             for c in CLASSIC:
                 for tdpa in (False, True):
                     add("sweep", label, c, delay | {"passivity.tdpa": tdpa}, rt=rt)
+    for rt in COMPUTE_RTS_MS:
+        for c in PAPER:
+            add("compute", f"{rt:g} ms, compute_delay 1", c, {"channel.delay": rt / 2000.0, "sim.compute_delay": 1},
+                rt=rt)
     for seed in SEEDS:
         for c in LOSSY_PAPER + CLASSIC:
             for tdpa in ((False,) if c in PAPER else (False, True)):
@@ -255,6 +262,8 @@ def tables(rows: list[dict], cmd: str, wall: float, workers) -> str:
              " with the passivity warning (warned), or broken silently (BROKEN).", "",
              "#### The paper's methods over round-trip delay", "",
              table([r for r in sweep if r["controller"] in PAPER], PAPER_COLUMNS), "",
+             "#### The paper's methods with one control step of computation delay (sim.compute_delay = 1)", "",
+             table([r for r in rows if r["group"] == "compute"], PAPER_COLUMNS), "",
              "#### The classic architectures over round-trip delay", "",
              table([r for r in sweep if r["controller"] in CLASSIC]), "",
              f"#### {LOSSY_LABEL}, {len(SEEDS)} seeds", "",
