@@ -78,7 +78,10 @@ def compare(scenario: Scenario, controllers=("endob", "ndob", "baseline"), *, se
     workers = max(1, min(len(names), workers or os.cpu_count() or 1))
     if workers == 1:
         return dict(_one((scenario, c, seed)) for c in names)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    from teleop_mj.runner import die_with
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=die_with, initargs=(os.getpid(),)) as pool:
         done = dict(pool.map(_one, [(scenario, c, seed) for c in names]))
     return {c: done[c] for c in names}
 

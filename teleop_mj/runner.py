@@ -54,11 +54,12 @@ def worker_init(parent: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with(parent)
+    die_with(parent)
 
 
-def _die_with(parent: int) -> None:
-    """SIGKILL this process when ``parent`` dies: prctl(PR_SET_PDEATHSIG) on Linux, else a thread
+def die_with(parent: int) -> None:
+    """SIGKILL this process when ``parent`` dies (the initializer of every pool teleop_mj starts; the CLI's add
+    worker_init's signal handling): prctl(PR_SET_PDEATHSIG) on Linux, else a thread
     that watches os.getppid() (an orphan is re-parented)."""
     import sys
 

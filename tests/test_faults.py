@@ -355,3 +355,29 @@ def test_a_killed_comparison_leaves_no_worker(tmp_path, started):
     while any(_alive(k, t) for k, t in kids.items()) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [k for k, t in kids.items() if _alive(k, t)]
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_a_killed_python_session_leaves_no_compare_worker(tmp_path, started):
+    """kill -9 of a Python session inside tm.compare (the library's pool, not the CLI's): its workers exit too."""
+    (tmp_path / "marked.py").write_text(MARKED)
+    specs = [f"{tmp_path / 'marked.py'}:{m}" for m in METHODS[:2]]
+    code = ("import teleop_mj as tm\n"
+            "sc = tm.preset('paper').replace({'sim.duration': 1000.0, 'operator.cycles': 100, 'sim.log_every': 100})\n"
+            f"tm.compare(sc, {specs!r}, workers=2)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            start_new_session=True)
+    started.append(proc)
+    _wait_for(lambda: len(list(tmp_path.glob("*.started"))) == 2, proc)
+    kids = {}
+    for d in Path("/proc").iterdir():
+        with contextlib.suppress(OSError, IndexError):
+            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == proc.pid:
+                kids[int(d.name)] = _alive(int(d.name))
+    assert len(kids) >= 2, kids  # the two workers (and multiprocessing's resource tracker)
+    os.kill(proc.pid, signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL
+    deadline = time.monotonic() + 20
+    while any(_alive(k, t) for k, t in kids.items()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [k for k, t in kids.items() if _alive(k, t)]

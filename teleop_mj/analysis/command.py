@@ -11,6 +11,7 @@ anything is simulated is bad input (exit 2 in the CLI); a transparency run that 
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -122,7 +123,10 @@ def run(args, argv) -> int:
     if args.jobs > 1 and len(jobs) > 1:
         import multiprocessing
 
-        with ProcessPoolExecutor(min(args.jobs, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        from teleop_mj.runner import die_with
+
+        with ProcessPoolExecutor(min(args.jobs, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=die_with, initargs=(os.getpid(),)) as pool:
             for name, entry in pool.map(measure_controller, jobs):
                 results[name] = entry
                 _progress(args, name, entry)

@@ -26,6 +26,7 @@ m below it and a failing m + 1 above, not necessarily the first: every probe is 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -272,7 +273,10 @@ def run(args, argv) -> int:
     if args.workers > 1 and len(jobs) > 1:
         import multiprocessing
 
-        with ProcessPoolExecutor(min(args.workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        from teleop_mj.runner import die_with
+
+        with ProcessPoolExecutor(min(args.workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=die_with, initargs=(os.getpid(),)) as pool:
             for row in pool.map(margin_row, jobs):
                 done(row)
     else:
