@@ -83,4 +83,4 @@ def test_unreachable_scheduler_exits_2_naming_address(tmp_path, capsys):
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and "--address tcp://127.0.0.1:9: cannot reach" in lines[0], err
     assert time.perf_counter() - t0 < executors.CONNECT_TIMEOUT + 10
-    assert not (tmp_path / "o" / NAME).exists()
+    assert not (tmp_path / "o").exists()  # refused before the output folder was made

@@ -91,7 +91,6 @@ class Bar:
 
 def run(args, argv) -> int:
     from teleop_mj import runner
-    from teleop_mj.progress import wanted
 
     sweep = spec.load(args.file)
     if args.address is not None and args.executor != "dask":
@@ -99,6 +98,19 @@ def run(args, argv) -> int:
     out: Path = args.out
     _check_out(out)
     points = expand(sweep, keep=args.keep, out=out.resolve(), command=runner.command_line(argv))
+    workers = args.workers or executors.workers_default()
+    # a scheduler named by --address is reached before the output folder is made: refused, it leaves nothing
+    early = executors.connect(args.address, workers) if args.executor == "dask" and args.address else None
+    try:
+        return _sweep(args, sweep, points, out, workers, early)
+    finally:
+        if early is not None:
+            executors.close(*early)
+
+
+def _sweep(args, sweep, points, out: Path, workers: int, early) -> int:
+    from teleop_mj.progress import wanted
+
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
     with Table(out) as table:
         if not (out / COPY).exists():
@@ -117,11 +129,10 @@ def run(args, argv) -> int:
             table.append(row)
             bar(row)
 
-        workers = args.workers or executors.workers_default()
         try:
             if todo:
                 bar.draw()
-                _execute(args, todo, min(workers, len(todo)), on_row)
+                _execute(args, todo, min(workers, len(todo)), on_row, early)
         except (KeyboardInterrupt, Interrupted):
             if bar.show:
                 sys.stderr.write("\n")
@@ -142,11 +153,14 @@ def run(args, argv) -> int:
     return 0
 
 
-def _execute(args, todo: list, workers: int, on_row) -> None:
+def _execute(args, todo: list, workers: int, on_row, early) -> None:
     if args.executor == "local":
         executors.run_local(todo, workers=workers, on_row=on_row)
         return
-    client, cluster = executors.connect(args.address, workers)
+    if early is not None:  # the scheduler at --address, reached before anything was written
+        executors.run_dask(todo, client=early[0], on_row=on_row)
+        return
+    client, cluster = executors.connect(None, workers)
     try:
         executors.run_dask(todo, client=client, on_row=on_row)
     finally:
