@@ -105,3 +105,20 @@ def test_connect_streams_the_runs_signals_to_a_live_rerun_server(receiver, tmp_p
         assert len(remote[entity][0]) == n, entity
         np.testing.assert_array_equal(remote[entity][0], t, err_msg=entity)
         np.testing.assert_array_equal(remote[entity][1], v, err_msg=entity)
+
+
+def test_connect_to_a_viewer_that_is_not_there_is_refused_before_the_run(tmp_path, capsys):
+    """No viewer at the URL: exit 2 with one line naming it, before simulating; no folder is made."""
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        out = tmp_path / "run"
+        code = cli.main(["run", "--duration", "0.2", "--no-video", "--no-figures", "--quiet", "--connect", url,
+                         "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert f"--connect {url}: no Rerun viewer answers at 127.0.0.1:{port}" in err[0]
+    assert not out.exists()

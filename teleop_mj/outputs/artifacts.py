@@ -18,6 +18,25 @@ from teleop_mj.errors import Interrupted, VideoError, check_stop, sigint_as_stop
 from teleop_mj.progress import Progress
 
 
+CONNECT_TIMEOUT = 3.0  # s to open a TCP connection to a --connect viewer before the run
+
+
+def viewer_listens(url: str) -> None:
+    """Raise ValueError naming ``url`` unless something accepts TCP connections at its host and port: checked
+    before the run, so that a viewer that is not there is bad input, not a warning after minutes of simulating."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
+    host, port = parts.hostname or "127.0.0.1", parts.port or 9876
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--connect {url}: no Rerun viewer answers at {host}:{port} ({exc.strerror or exc}):"
+                         " start one there (`rerun`, or `python scripts/rerun_server.py`) or drop --connect") from None
+
+
 @dataclass(frozen=True)
 class Artifacts:
     """Which artifacts to make, and how (the CLI's --no-* and video/recording options)."""
@@ -50,6 +69,8 @@ class Artifacts:
         if self.connect is not None and not re.fullmatch(r"rerun(\+https?)?://[^/\s]+(/proxy)?/?", self.connect):
             raise ValueError(f"--connect {self.connect!r}: expected a Rerun Viewer URL like"
                              " rerun+http://127.0.0.1:9876/proxy")
+        if self.connect is not None:
+            viewer_listens(self.connect)
         if not self.video:
             return self
         from teleop_mj.outputs import video

@@ -34,6 +34,7 @@ archetypes. Arrays are built from buffers: ``pa.array`` on anything would import
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import sys
 import time
@@ -43,7 +44,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pyarrow as pa
-import rerun_bindings as bindings
+
+# rerun's Rust logger prints its own lines for a viewer that drops out; the run reports that once, as a
+# warning naming the URL (a user's RUST_LOG still wins)
+os.environ.setdefault("RUST_LOG", "off")
+import rerun_bindings as bindings  # noqa: E402
 
 from teleop_mj import metrics
 from teleop_mj.physics.plant import JOINTS, scene_path
