@@ -263,6 +263,9 @@ def network_figure(results: dict) -> Figure | None:
     fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     ax_e, ax_d, ax_a = fig.subplots(3, 1, sharex=True)
+    # the two sides' dampings differ in unit and by decades (a master's a ~ 1e3 N s/m, an admittance slave's
+    # c ~ 1e-4 m/(N s)): each on its own axis, symlog so that the bursts and the idle zeros both show
+    ax_s = ax_d.twinx()
     for name, r in nets.items():
         c = colours[name] if len(nets) > 1 else None
         if "E_net" in r.signals:
@@ -270,20 +273,29 @@ def network_figure(results: dict) -> Figure | None:
             if len(nets) == 1:
                 for key, style in (("E_in_m", "-"), ("E_out_m", "--"), ("E_in_s", "-"), ("E_out_s", "--")):
                     ax_e.plot(r.t, r[key], ls=style, lw=0.8, label=key)
-        for key, style in (("damping_m", "-"), ("damping_s", "--")):
+        for ax, key, style in ((ax_d, "damping_m", "-"), (ax_s, "damping_s", "--")):
             if key in r.signals:
-                ax_d.plot(r.t, r[key], color=c, ls=style, lw=0.9, label=f"{name} {key}" if c else key)
+                ax.plot(r.t, r[key], color=c or ("tab:blue" if ax is ax_d else "tab:red"), ls=style, lw=0.9,
+                        label=f"{name} {key}" if c else key)
         for key, style in (("rx_age_m", "-"), ("rx_age_s", "--")):
             ax_a.plot(r.t, r[key], color=c, ls=style, lw=0.9, label=f"{name} {key}" if c else key)
     ax_e.axhline(0.0, color="0.5", lw=0.6)
     ax_e.set_ylabel("energy [J]")
     ax_e.set_title("Channel energy seen by the passivity observers (E_net >= 0: the channel stayed passive)")
-    ax_d.set_ylabel("damping [N s/m or -]")
-    ax_d.set_title("Passivity controllers (0: idle)")
+    for ax, unit in ((ax_d, "master a [N s/m]"), (ax_s, "slave a [N s/m] (4ch) or c [m/(N s)]")):
+        ax.set_ylabel(unit, fontsize="small")
+        peak = max((float(np.nanmax(np.abs(ln.get_ydata()))) for ln in ax.lines if len(ln.get_ydata())), default=0.0)
+        if np.isfinite(peak) and peak > 0:
+            ax.set_yscale("symlog", linthresh=peak * 1e-3)
+            ax.set_ylim(0.0, peak * 2.0)  # a damping is never negative
+    ax_d.set_title("Passivity controllers' damping (0: idle; solid master, left axis; dashed slave, right axis)")
     ax_a.set_ylabel("age [s]")
     ax_a.set_title("Age of the remote data each site holds")
     ax_a.set_xlabel("t [s]")
-    for ax in (ax_e, ax_d, ax_a):
+    handles, labels = (a + b for a, b in zip(ax_d.get_legend_handles_labels(), ax_s.get_legend_handles_labels()))
+    if labels:
+        ax_d.legend(handles, labels, fontsize="x-small", ncol=3, loc="best")
+    for ax in (ax_e, ax_a):
         if ax.get_legend_handles_labels()[1]:  # the zero line has no label: no empty legend (and no warning)
             ax.legend(fontsize="x-small", ncol=3, loc="best")
     first = next(iter(nets.values()))
