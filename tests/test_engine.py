@@ -69,13 +69,24 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_compiled_equals_python_bit_for_bit(case):
-    """Every logged signal, the loop statistics, the channel's and the final MjData state are equal: the control
-    callback runs where mj_step1 ends, so ctrl, qfrc_applied and the next step's armature act as in the
-    mj_step1 / sense / mj_step2 split."""
-    method, over = CASES[case]
-    (rc, pc), (rp, pp) = _both(LIFT.replace(over), method)
+# every two-site controller the kernels run, over each kind of channel (teleop_mj.laws.channel): jitter with loss
+# (three seeds of the links' draws), a packet every 4th control step, a shorter way back with jitter, loss alone;
+# decimated, and with a compute delay: {name: (channel and sim settings, seed)}
+JITTER_LOSS = {"channel.delay": 0.002, "channel.jitter": 0.001, "channel.loss": 0.05}
+CHANNELS = {
+    **{f"jitter-loss-seed{s}": (JITTER_LOSS, s) for s in (0, 1, 2)},
+    "rate": ({"channel.delay": 0.001, "channel.rate_hz": 2500.0}, 3),
+    "back-jitter": ({"channel.delay": 0.002, "channel.delay_back": 0.0007, "channel.jitter": 0.0005}, 3),
+    "loss": ({"channel.loss": 0.2}, 3),
+    "jitter-loss-rate-log3": ({**JITTER_LOSS, "channel.rate_hz": 5000.0, "sim.log_every": 3}, 4),
+    "jitter-loss-compute1": ({**JITTER_LOSS, "sim.compute_delay": 1, **NOISE}, 5),
+}
+SPLIT_NAMES = ("endob", "ndob", "baseline", "endob-applied", "ndob-applied")
+
+
+def _bit_identical(sc, method, seed=3):
+    """Every logged signal, the loop statistics, the channel's and the final MjData state are equal."""
+    (rc, pc), (rp, pp) = _both(sc, method, seed=seed)
     assert rp.status == "ok" and len(rp.t) > 50
     _assert_identical(rc, rp)
     for field in ("qpos", "qvel", "qacc", "qacc_warmstart", "sensordata", "ctrl", "qfrc_applied"):
@@ -84,6 +95,34 @@ def test_compiled_equals_python_bit_for_bit(case):
     assert (pc.k, pc.t) == (pp.k, pp.t)
     # not a run of zeros: the contacts closed (so did the force loop) and the torques moved
     assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0 and rp["d_F_hat"].std() >= 0
+    return rp
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_equals_python_bit_for_bit(case):
+    """The control callback runs where mj_step1 ends, so ctrl, qfrc_applied and the next step's armature act
+    as in the mj_step1 / sense / mj_step2 split: the same bits."""
+    method, over = CASES[case]
+    _bit_identical(LIFT.replace(over), method)
+
+
+@pytest.mark.parametrize("channel", CHANNELS)
+@pytest.mark.parametrize("method", SPLIT_NAMES)
+def test_compiled_equals_python_over_any_channel(method, channel):
+    """The two sites over jitter, loss, a packet rate, unequal delays: the same packets arrive at the same
+    steps on both engines (the links' draws handed to the kernels), so the network columns and the channel's
+    statistics agree too."""
+    over, seed = CHANNELS[channel]
+    rp = _bit_identical(LIFT.replace(over), method, seed)
+    st = rp.channel["forward"]
+    # the channel did its work: packets lost, reordered, held between arrivals
+    if "channel.loss" in over:
+        assert st["lost"] > 0 and (rp["lost_ms"] > 0).any()
+    if "channel.jitter" in over:
+        assert st["dropped_late"] > 0 and st["delay_max_s"] > st["delay_mean_s"]
+    if "channel.rate_hz" in over:
+        assert st["sent"] <= len(rp.t) * rp.scenario.sim.log_every // 2 + 1
+    assert (rp["arrived_s"] == 0).any() and (rp["arrived_s"] == 1).any()
 
 
 def test_a_diverged_run_stops_alike_on_both_engines():
@@ -150,10 +189,10 @@ def test_stops_between_chunks_keep_partial_results_alike(action, status, text):
 def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
     assert choose(LIFT, "endob")[0] == "compiled"
     assert choose(LIFT.replace(DELAY), "ndob")[0] == "compiled"
+    for ch in ({"channel.jitter": 0.001}, {"channel.loss": 0.01}, {"channel.rate_hz": 1000.0}):
+        assert choose(LIFT.replace(ch), "endob")[0] == "compiled", ch
     for sc, ctrl, why in [
         (LIFT, "pp", "not one of the paper's methods"),
-        (LIFT.replace({"channel.jitter": 0.001}), "endob", "jitter"),
-        (LIFT.replace({"channel.rate_hz": 1000.0}), "endob", "packet rate"),
         (LIFT.replace({"operator.excitation": "chirp"}), "endob", "operator.excitation"),
         (LIFT, make_controller("endob", LIFT, l_m=0.5, l_s=0.5, dt=1e-4), "Python object"),
     ]:

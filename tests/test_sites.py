@@ -92,11 +92,11 @@ def test_causal_split_on_the_compiled_engine_is_the_python_engine_bit_for_bit(na
     assert rc.channel == rp.channel
 
 
-def test_causal_split_with_jitter_runs_on_the_python_engine():
+def test_causal_split_over_any_channel_runs_compiled():
     from teleop_mj.engine.compiled import uncovered
 
-    sc = SHORT.replace({"channel.delay": 1e-3, "channel.jitter": 1e-3})
-    assert "jitter" in uncovered(sc, "endob-applied", None)
+    for ch in ({"channel.delay": 1e-3, "channel.jitter": 1e-3}, {"channel.loss": 0.1}, {"channel.rate_hz": 5000.0}):
+        assert uncovered(SHORT.replace(ch), "endob-applied", None) == "", ch
     assert uncovered(SHORT, "endob-applied", None) == ""
     # a decimated log too: the kernels count applied torques' saturation (tests/test_engine.py's bit identity)
     assert uncovered(SHORT.replace({"sim.log_every": 2}), "endob-applied", None) == ""

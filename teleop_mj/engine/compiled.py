@@ -8,7 +8,9 @@ every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and 
 for this step and the armature for the next. That is the Python engine's mj_step1 / sense /
 controller / mj_step2 split, step for step. The run advances in chunks
 ``mj_step(m, d, nstep=chunk)`` ending where the Python loop checks (every WARNING_CHECK steps):
-between chunks Python hands over the next block of sensor noise, checks the stop flags set by the
+between chunks Python hands over the next block of sensor noise and of the links' packet lags
+(teleop_mj.network.channel.Link.fill; the kernels run teleop_mj.laws.channel on the links' own
+states, so their counts are the links' statistics after the run), checks the stop flags set by the
 compiled code (range divergence, a lost contact), stop requests and MuJoCo's warnings, and updates
 the progress bar. The callback is always unregistered in ``finally``.
 
@@ -151,9 +153,6 @@ def uncovered(scenario, controller, plant) -> str:
         return "the plant passed in has already advanced"
     if scenario.operator.excitation != "none":
         return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
-    ch = scenario.channel
-    if ch.jitter or ch.loss or ch.rate_hz:
-        return "the channel has jitter, loss or a packet rate (only a constant delay is compiled)"
     if scenario.passivity.tdpa:
         return "passivity.tdpa = true"
     return ""
@@ -183,7 +182,6 @@ def _params(scenario, plant, controller) -> np.ndarray:
             K.put(P, block, obs.spec)
             K.put(P, gains, obs.L_w)
     if two:
-        P[K.P_BASE_F], P[K.P_BASE_B] = controller.forward._base, controller.backward._base
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
     return P
@@ -203,6 +201,9 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     c = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     c.reset()
     two = not isinstance(c, BilateralTSM)
+    links = (c.forward, c.backward) if two else ()
+    for link in links:  # the links' states carry the payload floats: the kernels run the law on them
+        link.reset(floats=K.PAYLOAD)
     m, d = plant.model, plant.data
 
     P = _params(scenario, plant, c)
@@ -221,8 +222,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
-    RF = np.zeros((int(P[K.P_BASE_F]) + 1) * K.PAYLOAD)
-    RB = np.zeros((int(P[K.P_BASE_B]) + 1) * K.PAYLOAD)
+    RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
     arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
@@ -270,6 +270,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
         try:
             while k < n_steps:
                 end = 1 if k == 0 else min(n_steps, k + WARNING_CHECK)  # ends where the Python loop checks
+                for link in links:  # the lags of the packets this chunk sends (a block ahead at most)
+                    link.fill(((end - 1) // N) // link.every)
                 if noisy:
                     need = ((end - 1) // N) // NOISE_BLOCK
                     while drawn <= need:
@@ -314,11 +316,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     if status == "ok" and progress is not None:
         progress(1.0)
     net = None
-    if two:  # the channel's counts, kept by the kernels, back into the links' statistics
-        f, b = c.forward, c.backward
-        f.sent = b.sent = int(S[K.S_SENT])
-        f.delays = [f._base * f.period] * int(S[K.S_ARR_F])
-        b.delays = [b._base * b.period] * int(S[K.S_ARR_B])
+    if two:  # the links' counts are in their states, which the kernels ran on
         net = NET[: rows_n * net_width].reshape(rows_n, net_width)
     return run_result(rows, net, scenario=scenario, controller=c, plant=plant, wall_s=wall, seed=seed, status=status,
                       message=message, stop_signal=stop_signal,

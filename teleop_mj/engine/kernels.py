@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 
+from teleop_mj.laws import channel as channel_law
 from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import operator as operator_law
 from teleop_mj.laws import plant as plant_law
@@ -91,14 +92,14 @@ _P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), 
                      ("CONTACT", N_CONTACT), ("GEOMETRY", N_GEOMETRY), ("PIVOT_M", N_PIVOT), ("PIVOT_S", N_PIVOT),
                      ("TERMS", N_TERMS), ("INERTIA", N_INERTIA), ("HAND", N_HAND), ("PATH", N_PATH),
                      ("NOISE_BLOCK", 1), ("LAW", N_LAW), ("OBS_P", N_SPEC), ("OBS_F", N_SPEC), ("LP", OBS_WIDTH),
-                     ("LF", OBS_WIDTH), ("BASE_F", 1), ("BASE_B", 1), ("PERIOD", 1), ("DELAY", 1))
+                     ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1))
 P_DT, P_N, P_L, P_DECIM, P_NOISY, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "TWO"))
 P_APPLIED = _P["APPLIED"]  # the two sites are AppliedSite halves (the causal splits), else PaperSite
 P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH = (
     _P[k] for k in ("CONTACT", "GEOMETRY", "PIVOT_M", "PIVOT_S", "TERMS", "INERTIA", "HAND", "PATH"))
 P_NOISE_BLOCK = _P["NOISE_BLOCK"]
 P_LAW, P_OBS_P, P_OBS_F, P_LP, P_LF = (_P[k] for k in ("LAW", "OBS_P", "OBS_F", "LP", "LF"))
-P_BASE_F, P_BASE_B, P_PERIOD, P_DELAY = _P["BASE_F"], _P["BASE_B"], _P["PERIOD"], _P["DELAY"]
+P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
 
 
 def put(P, block: str, values) -> None:
@@ -112,7 +113,7 @@ _S, S_SIZE = _layout(("K", 1), ("MODE", 1), ("STOP", 1), ("ROWS", 1), ("OPEN", 1
                      ("DQ_M", 1), ("Q_S", 1), ("DQ_S", 1), ("F_H", 1), ("F_E", 1), ("C_H", 1), ("C_E", 1),
                      ("S_H", 1), ("DS_H", 1), ("S_E", 1), ("DS_E", 1), ("S_REF", 1), ("QFRC", 4), ("N_H", 3),
                      ("N_E", 3), ("COS_PI_T", 1), ("TAU_M", 1), ("TAU_S", 1), ("TV_M", 1), ("TV_S", 1), ("N_SAT", 1),
-                     ("SENT", 1), ("ARR_F", 1), ("ARR_B", 1), ("LOST_NZ", 1), ("LOST_Q", 1), ("LOST_SV", 1),
+                     ("LOST_NZ", 1), ("LOST_Q", 1), ("LOST_SV", 1),
                      ("APP_M", 1), ("APP_S", 1))
 S_K, S_MODE, S_STOP, S_ROWS, S_OPEN, S_T = (_S[k] for k in ("K", "MODE", "STOP", "ROWS", "OPEN", "T"))
 S_Q_M, S_DQ_M, S_Q_S, S_DQ_S, S_F_H, S_F_E, S_C_H, S_C_E = (
@@ -120,8 +121,7 @@ S_Q_M, S_DQ_M, S_Q_S, S_DQ_S, S_F_H, S_F_E, S_C_H, S_C_E = (
 S_S_H, S_DS_H, S_S_E, S_DS_E, S_S_REF, S_QFRC, S_N_H, S_N_E, S_COS_PI_T = (
     _S[k] for k in ("S_H", "DS_H", "S_E", "DS_E", "S_REF", "QFRC", "N_H", "N_E", "COS_PI_T"))
 S_TAU_M, S_TAU_S, S_TV_M, S_TV_S, S_N_SAT = (_S[k] for k in ("TAU_M", "TAU_S", "TV_M", "TV_S", "N_SAT"))
-S_SENT, S_ARR_F, S_ARR_B, S_LOST_NZ, S_LOST_Q, S_LOST_SV = (
-    _S[k] for k in ("SENT", "ARR_F", "ARR_B", "LOST_NZ", "LOST_Q", "LOST_SV"))
+S_LOST_NZ, S_LOST_Q, S_LOST_SV = (_S[k] for k in ("LOST_NZ", "LOST_Q", "LOST_SV"))
 S_APP_M, S_APP_S = _S["APP_M"], _S["APP_S"]  # the torques applied (TAU_M, TAU_S computed D = P[DELAY] steps before)
 # sim.compute_delay's ring (teleop_mj.engine.step.ComputeDelay): S is S_SIZE + RING_WIDTH D long, and
 # S[S_RING + RING_WIDTH (j % D):] holds (tau_m, tau_s) computed at step j - D until step j's replace them
@@ -140,6 +140,7 @@ LS_V_P, LS_V_F, LS_Q_M, LS_Q_S, LS_TAU_M, LS_TAU_S = (_LS[k] for k in ("V_P", "V
 
 LOG_WIDTH = 22  # len(teleop_mj.result.LOG_COLUMNS); + 6 NEXT_COLUMNS when decimated
 PAYLOAD = 5  # (q, dq, f, contact, the torque applied the step before) per packet; PaperSite sends the first 4
+assert PAYLOAD <= channel_law.PAYLOAD_MAX
 
 
 def net_width(applied: bool) -> int:
@@ -264,7 +265,8 @@ def in_range(S, tau_m, tau_s):
 @njit
 def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
     """Control step j: close the open decimated row, the measurement, the controller (or the two sites
-    and their channel), the range check, the log. False when the state left the rig's range."""
+    and their channel: RF, RB the forward and backward links' states, teleop_mj.laws.channel), the range
+    check, the log. False when the state left the rig's range."""
     decim = P[P_DECIM] != 0.0
     width = LOG_WIDTH + (6 if decim else 0)
     q_m, dq_m, q_s, dq_s, f_h, f_e = S[S_Q_M], S[S_DQ_M], S[S_Q_S], S[S_DQ_S], S[S_F_H], S[S_F_E]
@@ -281,27 +283,22 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
         mf_h, mf_e = f_h + NOISE[w + 4], f_e + NOISE[w + 5]
     prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
     two = P[P_TWO] != 0.0
-    bf = bb = 0
     have_m = have_s = False
     applied = P[P_APPLIED] != 0.0
     rq_s = rdq_s = rf_e = rc_e = rt_s = rq_m = rdq_m = rf_h = rc_h = rt_m = 0.0
-    if two:  # TwoSites: send, carry (a constant delay of whole control steps), compute each site's half
-        bf, bb = int(P[P_BASE_F]), int(P[P_BASE_B])
+    if two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
         # each packet also carries the torque its site applied at the previous step (AppliedSite.send)
-        at = (j % (bf + 1)) * PAYLOAD
-        RF[at], RF[at + 1], RF[at + 2], RF[at + 3], RF[at + 4] = mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0, prev_m
-        at = (j % (bb + 1)) * PAYLOAD
-        RB[at], RB[at + 1], RB[at + 2], RB[at + 3], RB[at + 4] = mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0, prev_s
-        S[S_SENT] += 1.0
-        have_m, have_s = j >= bb, j >= bf  # a packet held at the master (from the slave), at the slave
+        channel_law.push(RF, j, (mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0, prev_m))
+        channel_law.push(RB, j, (mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0, prev_s))
+        channel_law.pull(RB, j)
+        channel_law.pull(RF, j)
+        # a packet held at the master (from the slave), at the slave: its payload, else the other site at rest
+        have_m, have_s = channel_law.held_step(RB) >= 0, channel_law.held_step(RF) >= 0
+        h = channel_law.HELD
         if have_m:
-            at = ((j - bb) % (bb + 1)) * PAYLOAD
-            rq_s, rdq_s, rf_e, rc_e, rt_s = RB[at], RB[at + 1], RB[at + 2], RB[at + 3], RB[at + 4]
-            S[S_ARR_B] += 1.0
+            rq_s, rdq_s, rf_e, rc_e, rt_s = RB[h], RB[h + 1], RB[h + 2], RB[h + 3], RB[h + 4]
         if have_s:
-            at = ((j - bf) % (bf + 1)) * PAYLOAD
-            rq_m, rdq_m, rf_h, rc_h, rt_m = RF[at], RF[at + 1], RF[at + 2], RF[at + 3], RF[at + 4]
-            S[S_ARR_F] += 1.0
+            rq_m, rdq_m, rf_h, rc_h, rt_m = RF[h], RF[h + 1], RF[h + 2], RF[h + 3], RF[h + 4]
         if applied and j > 0:  # AppliedSite.step: the deferred update, with the other site's applied torque
             law_observe(P, LS[0], 0.0, rt_s - LS[0, LS_TAU_S])
             law_observe(P, LS[1], rt_m - LS[1, LS_TAU_M], 0.0)
@@ -342,11 +339,10 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             npay = PAYLOAD if applied else PAYLOAD - 1
             at = row * (6 + 2 * npay)
             period, nan = P[P_PERIOD], math.nan
-            NET[at] = float(bb) * period if have_m else nan
-            NET[at + 1] = float(bf) * period if have_s else nan
-            NET[at + 2] = 1.0 if have_m else 0.0
-            NET[at + 3] = 1.0 if have_s else 0.0
-            NET[at + 4] = NET[at + 5] = 0.0
+            NET[at] = float(channel_law.age_steps(RB, j)) * period if have_m else nan
+            NET[at + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
+            NET[at + 2], NET[at + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
+            NET[at + 4], NET[at + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
             rx = (rq_s, rdq_s, rf_e, rc_e, rt_s, rq_m, rdq_m, rf_h, rc_h, rt_m)
             for i in range(2 * npay):
                 k = i if i < npay else i - npay + PAYLOAD  # the first npay of each site's payload

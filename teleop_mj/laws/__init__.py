@@ -22,10 +22,17 @@ try:
     import numba
     from numba.extending import overload, register_jitable
 
-    def jitable(fn):
+    def jitable(fn=None, *, inline="always"):
         """Mark ``fn`` as compilable into numba kernels; Python calls it unchanged. error_model="numpy": IEEE
-        division, as the kernels (no zero checks, and no exception paths that keep numba from optimising)."""
-        return register_jitable(error_model="numpy", inline="always")(fn)
+        division, as the kernels (no zero checks, and no exception paths that keep numba from optimising).
+
+        inline="never" leaves the inlining to LLVM: numba 0.68's own inlining ("always") miscompiles a
+        function called twice in one kernel with a conditional expression (``x if c else y``) among its
+        arguments (the second call is dropped); teleop_mj.laws.channel, whose push takes such payloads,
+        uses "never" (tests/test_channel_law.py holds the case)."""
+        if fn is None:
+            return lambda f: jitable(f, inline=inline)
+        return register_jitable(error_model="numpy", inline=inline)(fn)
 
     @overload(math.fmod)
     def _fmod(x, y):  # numba lacks math.fmod; numpy's fmod is the same exact remainder
@@ -36,5 +43,5 @@ try:
 except ImportError:  # the Python engine runs without numba
     numba = None
 
-    def jitable(fn):
-        return fn
+    def jitable(fn=None, *, inline="always"):
+        return (lambda f: f) if fn is None else fn

@@ -9,18 +9,24 @@ receiver keeps the packet with the highest sequence number received so far and h
 newer one arrives; an older packet that arrives late is dropped. A packet is sent every
 ``every``-th control step (``channel.rate_hz`` = control rate / every).
 
-Randomness comes from the generator passed in (one per link, from the run's seed).
+The receive law (which packet arrives when, newest wins, the counts) is teleop_mj.laws.channel, on
+the link's float state ``Link.state``; the compiled engine runs the same law on the same buffer.
+Here are the random draws: each packet's lag (whole steps, or lost) from the generator passed in
+(one per link, from the run's seed), ``BLOCK`` packets at a time (``fill``), and the payload objects
+the Python engine's site halves send (kept here, so a plugin may send any floats).
 """
 
 from __future__ import annotations
 
-import heapq
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
 
-_BLOCK = 4096  # packets' random draws made at a time
+from teleop_mj.laws import channel as law
+
+BLOCK = law.BLOCK  # packets' random draws made at a time
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,7 +38,8 @@ class Packet:
 
 
 class Link:
-    """One direction of the channel: ``push`` what a site sends at step j, ``pull`` what the other holds at j."""
+    """One direction of the channel: ``push`` what a site sends at step j, ``pull`` what the other holds at j
+    (push, then pull, at every control step j = 0, 1, 2, ...)."""
 
     def __init__(self, *, delay: float, jitter: float, loss: float, every: int, period: float,
                  rng: np.random.Generator | None = None):
@@ -43,75 +50,92 @@ class Link:
             raise ValueError("Link with jitter or loss needs a random generator (rng)")
         self.delay, self.jitter, self.loss, self.every, self.period = delay, jitter, loss, every, period
         self.rng = rng
-        self._base = self.steps(delay)
         self.reset()
 
     def steps(self, delay: float) -> int:
         """A delay [s] as whole control steps, rounded up (a packet cannot arrive before it is due)."""
-        n = delay / self.period
-        return max(0, math.ceil(n - 1e-9 * max(1.0, n)))
+        return law.steps(delay, self.period)
 
     @property
     def ideal(self) -> bool:
         """No delay, jitter or loss, a packet every step: the link is a wire."""
-        return self._base == 0 and self.jitter == 0 and self.loss == 0 and self.every == 1
+        return self.steps(self.delay) == 0 and self.jitter == 0 and self.loss == 0 and self.every == 1
 
-    def reset(self) -> None:
-        self._queue: list[tuple[int, int, Packet]] = []  # (arrival step, seq, packet)
-        self._seq = 0
-        self._draws: list[tuple[float, float]] = []
+    @property
+    def random(self) -> bool:
+        """Each packet's lag is drawn (jitter or loss); else every packet arrives after ``steps(delay)``."""
+        return self.rng is not None and (self.jitter > 0 or self.loss > 0)
+
+    def reset(self, floats: int = 0) -> None:
+        """No packet sent or held. ``floats``: payload floats the state itself carries (the compiled engine's
+        site halves; at most teleop_mj.laws.channel.PAYLOAD_MAX); 0: the payloads stay Python objects here."""
+        if not 0 <= floats <= law.PAYLOAD_MAX:
+            raise ValueError(f"Link.reset(floats={floats}): a packet carries at most {law.PAYLOAD_MAX} floats")
+        base, span = self.steps(self.delay), self.steps(self.delay + self.jitter)
+        self.state = array("d", bytes(8 * law.size(span, floats, self.random)))
+        law.init(self.state, base, span, self.every, floats, self.random)
+        self._ring: list[Packet | None] = [None] * (span + 1)
+        self._drawn = 0  # packets whose lags were drawn
+        self._random = self.random
         self.held: Packet | None = None
-        self.arrived = False  # a newer packet arrived at the latest pull
-        self.lost_now = False  # the packet pushed at the latest push was lost
-        self.sent = self.lost = self.dropped_late = 0
-        self.delays: list[float] = []  # realised delay of every packet received and kept [s]
 
-    def _draw(self) -> tuple[float, float]:
-        if not self._draws:
-            u = self.rng.random((_BLOCK, 2))
-            self._draws = list(zip((u[:, 0] * self.jitter).tolist(), (u[:, 1] < self.loss).tolist()))[::-1]
-        return self._draws.pop()
+    def fill(self, seq: int) -> None:
+        """Draw the lags of every packet up to seq (whole blocks, in order; a no-op on a link without draws).
+        Each block of BLOCK packets takes rng.random((BLOCK, 2)): jitter fraction, loss number."""
+        L = self.state
+        while self._random and self._drawn <= seq:
+            u = self.rng.random((BLOCK, 2))
+            jitter, lost = (u[:, 0] * self.jitter).tolist(), (u[:, 1] < self.loss).tolist()
+            at, delay, period = law.lag_at(L, self._drawn), self.delay, self.period
+            for i in range(BLOCK):
+                L[at + i] = law.LOST if lost[i] else law.steps(delay + jitter[i], period)
+            self._drawn += BLOCK
 
     def push(self, j: int, t: float, payload: tuple) -> None:
         """Send ``payload`` at control step j (time t) if a packet is due at j."""
-        self.lost_now = False
-        if j % self.every:
-            return
-        seq = self._seq
-        self._seq += 1
-        self.sent += 1
-        arrival = j + self._base
-        if self.rng is not None and (self.jitter > 0 or self.loss > 0):
-            jitter, lost = self._draw()
-            if lost:
-                self.lost += 1
-                self.lost_now = True
-                return
-            if jitter:
-                arrival = j + self.steps(self.delay + jitter)
-        heapq.heappush(self._queue, (arrival, seq, Packet(seq, t, j, payload)))
+        L = self.state
+        seq = int(L[law.SEQ])
+        if self._random and seq >= self._drawn:
+            self.fill(seq)
+        law.push(L, j, ())
+        if L[law.SEQ] != seq and not L[law.LOST_NOW]:
+            self._ring[j % len(self._ring)] = Packet(seq, t, j, payload)
 
     def pull(self, j: int) -> Packet | None:
         """The newest packet received by step j (held from earlier steps), or None before the first."""
-        q = self._queue
-        self.arrived = False
-        while q and q[0][0] <= j:
-            _, seq, packet = heapq.heappop(q)
-            if self.held is not None and seq < self.held.seq:
-                self.dropped_late += 1  # overtaken by a newer packet: stale
-                continue
-            self.held = packet
-            self.arrived = True
-            self.delays.append((j - packet.step_sent) * self.period)
+        if law.pull(self.state, j):
+            self.held = self._ring[law.held_step(self.state) % len(self._ring)]
         return self.held
 
     def age(self, j: int) -> float:
         """How old the held packet is at step j [s] (nan before the first)."""
-        return math.nan if self.held is None else (j - self.held.step_sent) * self.period
+        n = law.age_steps(self.state, j)
+        return math.nan if n < 0 else n * self.period
+
+    # the counts, from the state (the same numbers whichever engine ran the link)
+    arrived = property(lambda self: self.state[law.ARRIVED] != 0.0, doc="a newer packet arrived at the latest pull")
+    lost_now = property(lambda self: self.state[law.LOST_NOW] != 0.0, doc="the packet of the latest push was lost")
+    sent = property(lambda self: int(self.state[law.SEQ]), doc="packets sent")
+    lost = property(lambda self: int(self.state[law.LOST_N]), doc="packets lost")
+    dropped_late = property(lambda self: int(self.state[law.DROPPED]), doc="packets dropped, overtaken by a newer one")
+
+    def lags(self) -> list[int]:
+        """The realised delay of every packet received and kept, in whole control steps, smallest first."""
+        L = self.state
+        return [lag for lag in range(int(L[law.SPAN]) + 1) for _ in range(int(L[law.HIST + lag]))]
+
+    @property
+    def delays(self) -> list[float]:
+        """The realised delay of every packet received and kept [s], smallest first."""
+        return [lag * self.period for lag in self.lags()]
 
     def stats(self) -> dict:
-        """Realised delays and losses (summary.json's `channel`)."""
-        d = self.delays
+        """Realised delays and losses (summary.json's `channel`), from whole step counts: the mean delay is
+        (sum of the kept packets' lags) T / (their number), the same bits whichever engine ran the link."""
+        L = self.state
+        hist = [int(L[law.HIST + lag]) for lag in range(int(L[law.SPAN]) + 1)]
+        kept = sum(hist)
         return {"sent": self.sent, "lost": self.lost, "dropped_late": self.dropped_late,
                 "lost_fraction": self.lost / self.sent if self.sent else 0.0,
-                "delay_mean_s": float(np.mean(d)) if d else None, "delay_max_s": float(np.max(d)) if d else None}
+                "delay_mean_s": sum(lag * n for lag, n in enumerate(hist)) * self.period / kept if kept else None,
+                "delay_max_s": max(lag for lag, n in enumerate(hist) if n) * self.period if kept else None}
