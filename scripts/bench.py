@@ -1,7 +1,7 @@
 """Speed and memory of teleop_mj, as ratios measured in one run on the same model.
 
     python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json] [--no-artifacts] [--no-memory]
-                            [--video-only] [--video-seconds 3] [--recording-only]
+                            [--video-only] [--video-seconds 3] [--recording-only] [--channel-only]
 
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
@@ -12,6 +12,9 @@ Measures (best of --repeats, to shrug off a shared machine's noise):
 * compiled:    one step of the same run on the compiled engine (sim.engine = compiled: the loop inside
                MuJoCo's control callback), and compiled / bare nstep (the goal: <= 1.25);
 all interleaved in each repeat, so a loaded machine slows them alike;
+* lossy channel: endob-applied over a 50 ms channel each way with 5 ms jitter and 1 % loss, the same 10 s
+               run on the compiled and on the Python engine, each over a bare ``mj_step(m, d, nstep=N)``
+               timed between them (interleaved, best of --repeats);
 and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on that run:
 * recording:   write_recording's wall time as a fraction of the simulation's;
 * recording cost: whole-process wall time of `teleop-mj run --no-video --no-figures` with the Rerun
@@ -70,11 +73,15 @@ def main(argv=None) -> int:
     ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
+    ap.add_argument("--channel-only", action="store_true", help="measure only the lossy channel's figure")
     ap.add_argument("--against", metavar="TREE", help="also time the 10 s run's loop in another source tree of"
                     " teleop_mj (e.g. `git worktree add /tmp/old REV`), interleaved with this tree's Python engine")
     args = ap.parse_args(argv)
     if args.recording_only:
         _report(recording_cost(args.scenario, args.controller, args.repeats), args.json)
+        return 0
+    if args.channel_only:
+        _report(lossy_channel(preset(args.scenario), args.repeats), args.json)
         return 0
     if args.video_only:
         out = video_fps(preset(args.scenario), args.controller, args.repeats, args.video_seconds)
@@ -114,6 +121,7 @@ def main(argv=None) -> int:
         best["closed_loop_us"].append(r.wall_s / r.steps * 1e6)
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
+    out.update(lossy_channel(sc, args.repeats))
     if args.against:
         out.update(against(args.against, args.scenario, args.controller, args.repeats))
     if args.artifacts:
@@ -141,6 +149,35 @@ def main(argv=None) -> int:
                mujoco=mujoco.__version__, python=sys.version.split()[0])
     _report(out, args.json)
     return 0
+
+
+LOSSY = {"channel.delay": 0.05, "channel.jitter": 0.005, "channel.loss": 0.01}
+
+
+def lossy_channel(sc, repeats: int, controller: str = "endob-applied") -> dict:
+    """The two-site run over a lossy, jittery 50 ms channel (LOSSY): per step on the compiled engine and on
+    the Python engine, each over a bare ``mj_step(nstep)`` loop on the same model timed just before it."""
+    lossy = sc.replace(LOSSY)
+    plant = LiftPlant(lossy)
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    simulate(lossy.replace({"sim.engine": "compiled", "sim.duration": 0.01}), controller)  # load the kernels
+    best: dict[str, list[float]] = {"compiled": [], "python": [], "bare_c": [], "bare_p": []}
+    for _ in range(repeats):
+        for engine in ("compiled", "python"):
+            plant.reset()
+            best["bare_" + engine[0]].append(per_step(bare_nstep, 100_000))
+            r = simulate(lossy.replace({"sim.engine": engine}), controller)
+            assert r.engine["name"] == engine and r.status == "ok", (engine, r.status, r.message)
+            best[engine].append(r.wall_s / r.steps)
+    b = {k: min(v) for k, v in best.items()}
+    return {"lossy_controller": controller, "lossy_compiled_us": b["compiled"] * 1e6,
+            "lossy_python_us": b["python"] * 1e6, "lossy_bare_nstep_us": min(b["bare_c"], b["bare_p"]) * 1e6,
+            "lossy_compiled_over_bare_nstep": b["compiled"] / b["bare_c"],
+            "lossy_python_over_bare_nstep": b["python"] / b["bare_p"]}
 
 
 def against(tree: str, scenario: str, controller: str, repeats: int) -> dict:

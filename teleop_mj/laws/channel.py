@@ -1,8 +1,8 @@
 """One direction of the network channel: which packet the receiver holds at each control step.
 
 A packet sent at control step j (sequence number seq, 0, 1, 2, ... in the order sent; a packet is due
-every EVERY-th step) is lost (lag LOST) or arrives at step j + lag, lag a whole number of steps in
-[BASE, SPAN] (the delay, and the delay plus the largest jitter, rounded up: ``steps``). The receiver
+every EVERY-th step) is lost or arrives at step j + lag, lag = steps(delay + J) its delay plus its jitter J
+rounded up to whole control steps, in [BASE, SPAN] = [steps(delay), steps(delay + jitter)]. The receiver
 keeps the packet with the newest seq received so far and holds it until a newer one arrives; an older
 packet that arrives after a newer one is dropped (counted as dropped_late, on arrival). Where several
 packets arrive at one step they are taken in the order sent, each kept one counted, as a queue ordered
@@ -14,28 +14,30 @@ teleop_mj.network.channel.Link, a numpy view of the same buffer in the compiled 
     L[SEQ] packets sent (the next seq), L[LOST_N], L[DROPPED] (dropped late), L[KEPT] (received and kept),
     L[ARRIVED] (1: a newer packet arrived at the latest pull), L[LOST_NOW] (1: the packet of the latest
     push was lost), L[HELD_STEP] (send step of the held packet, -1 before the first), BASE, SPAN, EVERY,
-    FLOATS (payload floats carried, <= PAYLOAD_MAX), RANDOM (1: lags from the LAGS blocks, 0: always BASE)
+    FLOATS (payload floats carried, <= PAYLOAD_MAX), RANDOM (1: J drawn per packet, 0: J = 0), DELAY [s],
+    PERIOD [s]
     L[HELD:HELD + FLOATS]      the held packet's payload
     L[HIST + lag]              kept packets by lag, lag = 0..SPAN (the realised delays, exactly)
     queue, SPAN + 1 slots      slot a % (SPAN + 1): (first, last) send step of the packets arriving at step a
                                (-1: none), a list in the order sent, linked through the ring
     ring, SPAN + 1 slots       slot j % (SPAN + 1): (send step of the next packet with the same arrival, -1
                                at the end; FLOATS payload floats) of the packet sent at j
-    lags, 2 blocks of BLOCK    the lag of packet seq at ``lag_at(L, seq)``, LOST for a lost one
+    draws, 2 blocks of BLOCK   packet seq's jitter J [s] at ``draw_at(L, seq)``, LOST for a lost one
 
 The API (every function jitable: numba compiles it into the kernels, Python calls it as it is):
 
-    size(span, floats, random) -> len(L);  init(L, base, span, every, floats, random): no packet yet
+    size(delay, jitter, period, floats, random) -> len(L)
+    init(L, delay, jitter, period, every, floats, random): no packet sent or held
     push(L, j, payload): at step j, send ``payload`` (a tuple of <= FLOATS floats; () carries none) if due
     pull(L, j) -> True when a newer packet arrived at j; the held one's payload is then L[HELD:]
     held_step(L) -> the held packet's send step (-1: none);  age_steps(L, j) -> j - held_step (-1: none)
-    lag_at(L, seq) -> where packet seq's lag goes: the caller (Link.fill) writes the random draws there,
+    draw_at(L, seq) -> where packet seq's draw goes: the caller (Link.fill) writes the random draws there,
     a block of BLOCK ahead of the packets that use them (the two blocks alternate)
 
 Contract: at every control step j = 0, 1, 2, ... in order, push then pull (a pull takes the packets
 arriving exactly at j). Both take a few operations per packet whatever the jitter: a packet arrives
 within SPAN steps of its sending, so SPAN + 1 slots of each kind are never overrun. Both engines draw
-the lags from the same generator (teleop_mj.network.channel.Link.fill), so a seed gives the same
+the draws from the same generator (teleop_mj.network.channel.Link.fill), so a seed gives the same
 packets in both.
 
 A site half of the compiled engine, per step: ``push(RF, j, (its payload floats))`` on its outgoing
@@ -52,11 +54,11 @@ from teleop_mj.laws import jitable
 # whose arguments hold a conditional expression (teleop_mj.laws.jitable), the kernels' payloads do
 
 PAYLOAD_MAX = 8  # the most floats a packet carries in the state (the compiled site halves send <= this)
-BLOCK = 4096  # packets' lags drawn at a time
-LOST = -1.0  # the lag of a lost packet
+BLOCK = 4096  # packets' draws made at a time
+LOST = -1.0  # the draw of a lost packet
 
-SEQ, LOST_N, DROPPED, KEPT, ARRIVED, LOST_NOW, HELD_STEP, BASE, SPAN, EVERY, FLOATS, RANDOM = range(12)
-HELD = 12  # the held packet's payload
+SEQ, LOST_N, DROPPED, KEPT, ARRIVED, LOST_NOW, HELD_STEP, BASE, SPAN, EVERY, FLOATS, RANDOM, DELAY, PERIOD = range(14)
+HELD = 14  # the held packet's payload
 HIST = HELD + PAYLOAD_MAX  # kept packets by lag
 SLOT_HEAD = 1  # a ring slot: the next packet's send step, then the payload
 
@@ -70,8 +72,9 @@ def steps(delay, period):
 
 
 @jitable(inline="never")
-def size(span, floats, random):
-    """The length of a link's state: header, held payload, histogram, ring, and the lag blocks if random."""
+def size(delay, jitter, period, floats, random):
+    """The length of a link's state: header, held payload, histogram, queue, ring, the draws if random."""
+    span = steps(delay + jitter, period)
     return HIST + (span + 1) * (3 + SLOT_HEAD + floats) + (2 * BLOCK if random else 0)
 
 
@@ -86,21 +89,24 @@ def _ring(L):
 
 
 @jitable(inline="never")
-def init(L, base, span, every, floats, random):
-    """No packet sent or held; the lags are BASE..SPAN steps, a packet every ``every`` steps."""
+def init(L, delay, jitter, period, every, floats, random):
+    """No packet sent or held; a packet every ``every`` steps, delayed by delay plus its jitter (random: drawn
+    per packet, in [0, jitter]), carrying ``floats`` payload floats."""
     for i in range(len(L)):
         L[i] = 0.0
+    span = steps(delay + jitter, period)
     L[HELD_STEP] = -1.0
-    L[BASE], L[SPAN], L[EVERY], L[FLOATS] = base, span, every, floats
+    L[BASE], L[SPAN], L[EVERY], L[FLOATS] = steps(delay, period), span, every, floats
     L[RANDOM] = 1.0 if random else 0.0
+    L[DELAY], L[PERIOD] = delay, period
     queue = _queue(L)
     for s in range(2 * (span + 1)):  # no packet on its way
         L[queue + s] = -1.0
 
 
 @jitable(inline="never")
-def lag_at(L, seq):
-    """The index of packet seq's lag in the alternating lag blocks."""
+def draw_at(L, seq):
+    """The index of packet seq's draw in the alternating blocks of draws."""
     span = int(L[SPAN])
     at = _ring(L) + (span + 1) * (SLOT_HEAD + int(L[FLOATS]))
     return at + (seq // BLOCK) % 2 * BLOCK + seq % BLOCK
@@ -114,11 +120,14 @@ def push(L, j, payload):
         return
     seq = int(L[SEQ])
     L[SEQ] = seq + 1.0
-    lag = L[lag_at(L, seq)] if L[RANDOM] != 0.0 else L[BASE]
-    if lag < 0.0:
-        L[LOST_N] += 1.0
-        L[LOST_NOW] = 1.0
-        return
+    lag = int(L[BASE])
+    if L[RANDOM] != 0.0:
+        J = L[draw_at(L, seq)]
+        if J < 0.0:
+            L[LOST_N] += 1.0
+            L[LOST_NOW] = 1.0
+            return
+        lag = steps(L[DELAY] + J, L[PERIOD])
     n, width, ring = int(L[SPAN]) + 1, SLOT_HEAD + int(L[FLOATS]), _ring(L)
     at = ring + (j % n) * width
     L[at] = -1.0  # the last of its arrival step's list so far
@@ -126,7 +135,7 @@ def push(L, j, payload):
     for x in payload:
         L[i] = x
         i += 1
-    q = _queue(L) + 2 * ((j + int(lag)) % n)
+    q = _queue(L) + 2 * ((j + lag) % n)
     if L[q] < 0.0:
         L[q] = j
     else:

@@ -11,7 +11,7 @@ newer one arrives; an older packet that arrives late is dropped. A packet is sen
 
 The receive law (which packet arrives when, newest wins, the counts) is teleop_mj.laws.channel, on
 the link's float state ``Link.state``; the compiled engine runs the same law on the same buffer.
-Here are the random draws: each packet's lag (whole steps, or lost) from the generator passed in
+Here are the random draws: each packet's jitter J [s], or its loss, from the generator passed in
 (one per link, from the run's seed), ``BLOCK`` packets at a time (``fill``), and the payload objects
 the Python engine's site halves send (kept here, so a plugin may send any floats).
 """
@@ -71,24 +71,23 @@ class Link:
         site halves; at most teleop_mj.laws.channel.PAYLOAD_MAX); 0: the payloads stay Python objects here."""
         if not 0 <= floats <= law.PAYLOAD_MAX:
             raise ValueError(f"Link.reset(floats={floats}): a packet carries at most {law.PAYLOAD_MAX} floats")
-        base, span = self.steps(self.delay), self.steps(self.delay + self.jitter)
-        self.state = array("d", bytes(8 * law.size(span, floats, self.random)))
-        law.init(self.state, base, span, self.every, floats, self.random)
-        self._ring: list[Packet | None] = [None] * (span + 1)
-        self._drawn = 0  # packets whose lags were drawn
+        args = (self.delay, self.jitter, self.period)
+        self.state = array("d", bytes(8 * law.size(*args, floats, self.random)))
+        law.init(self.state, *args, self.every, floats, self.random)
+        self._ring: list[Packet | None] = [None] * (self.steps(self.delay + self.jitter) + 1)
+        self._drawn = 0  # packets whose draws were made
         self._random = self.random
         self.held: Packet | None = None
 
     def fill(self, seq: int) -> None:
-        """Draw the lags of every packet up to seq (whole blocks, in order; a no-op on a link without draws).
-        Each block of BLOCK packets takes rng.random((BLOCK, 2)): jitter fraction, loss number."""
-        L = self.state
+        """Draw for every packet up to seq (whole blocks, in order; a no-op on a link without draws). Each
+        block of BLOCK packets takes rng.random((BLOCK, 2)): the jitter's fraction of ``jitter``, the loss number."""
         while self._random and self._drawn <= seq:
             u = self.rng.random((BLOCK, 2))
-            jitter, lost = (u[:, 0] * self.jitter).tolist(), (u[:, 1] < self.loss).tolist()
-            at, delay, period = law.lag_at(L, self._drawn), self.delay, self.period
-            for i in range(BLOCK):
-                L[at + i] = law.LOST if lost[i] else law.steps(delay + jitter[i], period)
+            at = law.draw_at(self.state, self._drawn)
+            draws = np.frombuffer(self.state, dtype=np.float64)[at:at + BLOCK]
+            draws[:] = u[:, 0] * self.jitter
+            draws[u[:, 1] < self.loss] = law.LOST
             self._drawn += BLOCK
 
     def push(self, j: int, t: float, payload: tuple) -> None:
