@@ -15,7 +15,7 @@ teleop_mj.network.channel.Link, a numpy view of the same buffer in the compiled 
     L[ARRIVED] (1: a newer packet arrived at the latest pull), L[LOST_NOW] (1: the packet of the latest
     push was lost), L[HELD_STEP] (send step of the held packet, -1 before the first), BASE, SPAN, EVERY,
     FLOATS (payload floats carried, <= PAYLOAD_MAX), RANDOM (1: J drawn per packet, 0: J = 0), DELAY [s],
-    PERIOD [s]
+    PERIOD [s], and the layout's N = SPAN + 1, WIDTH = 1 + FLOATS and offsets QUEUE, RING, DRAWS
     L[HELD:HELD + FLOATS]      the held packet's payload
     L[HIST + lag]              kept packets by lag, lag = 0..SPAN (the realised delays, exactly)
     queue, SPAN + 1 slots      slot a % (SPAN + 1): (first, last) send step of the packets arriving at step a
@@ -58,7 +58,8 @@ BLOCK = 4096  # packets' draws made at a time
 LOST = -1.0  # the draw of a lost packet
 
 SEQ, LOST_N, DROPPED, KEPT, ARRIVED, LOST_NOW, HELD_STEP, BASE, SPAN, EVERY, FLOATS, RANDOM, DELAY, PERIOD = range(14)
-HELD = 14  # the held packet's payload
+N, WIDTH, QUEUE, RING, DRAWS = range(14, 19)  # the layout: span + 1 slots, a ring slot's width, where each part starts
+HELD = 19  # the held packet's payload
 HIST = HELD + PAYLOAD_MAX  # kept packets by lag
 SLOT_HEAD = 1  # a ring slot: the next packet's send step, then the payload
 
@@ -79,37 +80,27 @@ def size(delay, jitter, period, floats, random):
 
 
 @jitable(inline="never")
-def _queue(L):
-    return HIST + int(L[SPAN]) + 1
-
-
-@jitable(inline="never")
-def _ring(L):
-    return HIST + 3 * (int(L[SPAN]) + 1)
-
-
-@jitable(inline="never")
 def init(L, delay, jitter, period, every, floats, random):
     """No packet sent or held; a packet every ``every`` steps, delayed by delay plus its jitter (random: drawn
     per packet, in [0, jitter]), carrying ``floats`` payload floats."""
     for i in range(len(L)):
         L[i] = 0.0
-    span = steps(delay + jitter, period)
+    n = steps(delay + jitter, period) + 1
     L[HELD_STEP] = -1.0
-    L[BASE], L[SPAN], L[EVERY], L[FLOATS] = steps(delay, period), span, every, floats
+    L[BASE], L[SPAN], L[EVERY], L[FLOATS] = steps(delay, period), n - 1, every, floats
     L[RANDOM] = 1.0 if random else 0.0
     L[DELAY], L[PERIOD] = delay, period
-    queue = _queue(L)
-    for s in range(2 * (span + 1)):  # no packet on its way
+    queue = HIST + n
+    L[N], L[WIDTH], L[QUEUE], L[RING] = n, SLOT_HEAD + floats, queue, queue + 2 * n
+    L[DRAWS] = queue + 2 * n + n * (SLOT_HEAD + floats)
+    for s in range(2 * n):  # no packet on its way
         L[queue + s] = -1.0
 
 
 @jitable(inline="never")
 def draw_at(L, seq):
     """The index of packet seq's draw in the alternating blocks of draws."""
-    span = int(L[SPAN])
-    at = _ring(L) + (span + 1) * (SLOT_HEAD + int(L[FLOATS]))
-    return at + (seq // BLOCK) % 2 * BLOCK + seq % BLOCK
+    return int(L[DRAWS]) + (seq // BLOCK) % 2 * BLOCK + seq % BLOCK
 
 
 @jitable(inline="never")
@@ -122,20 +113,20 @@ def push(L, j, payload):
     L[SEQ] = seq + 1.0
     lag = int(L[BASE])
     if L[RANDOM] != 0.0:
-        J = L[draw_at(L, seq)]
+        J = L[int(L[DRAWS]) + (seq // BLOCK) % 2 * BLOCK + seq % BLOCK]  # draw_at, written out (a call a step)
         if J < 0.0:
             L[LOST_N] += 1.0
             L[LOST_NOW] = 1.0
             return
         lag = steps(L[DELAY] + J, L[PERIOD])
-    n, width, ring = int(L[SPAN]) + 1, SLOT_HEAD + int(L[FLOATS]), _ring(L)
+    n, width, ring = int(L[N]), int(L[WIDTH]), int(L[RING])
     at = ring + (j % n) * width
     L[at] = -1.0  # the last of its arrival step's list so far
     i = at + SLOT_HEAD
     for x in payload:
         L[i] = x
         i += 1
-    q = _queue(L) + 2 * ((j + lag) % n)
+    q = int(L[QUEUE]) + 2 * ((j + lag) % n)
     if L[q] < 0.0:
         L[q] = j
     else:
@@ -148,11 +139,13 @@ def pull(L, j):
     """Receive at step j: the packets arriving now, in the order sent; keep each one newer than the held
     one, drop the others as late. True when a newer packet arrived (its payload then at L[HELD:])."""
     L[ARRIVED] = 0.0
-    n, floats = int(L[SPAN]) + 1, int(L[FLOATS])
-    ring, width = _ring(L), SLOT_HEAD + floats
-    q = _queue(L) + 2 * (j % n)
+    n = int(L[N])
+    q = int(L[QUEUE]) + 2 * (j % n)
     i = int(L[q])
+    if i < 0:
+        return False
     L[q] = L[q + 1] = -1.0  # the slot is free for the packets arriving at j + n
+    ring, width = int(L[RING]), int(L[WIDTH])
     held = int(L[HELD_STEP])
     newest = -1
     while i >= 0:
@@ -168,7 +161,7 @@ def pull(L, j):
         return False
     L[HELD_STEP] = held
     L[ARRIVED] = 1.0
-    for k in range(floats):
+    for k in range(int(L[FLOATS])):
         L[HELD + k] = L[newest + SLOT_HEAD + k]
     return True
 
