@@ -125,6 +125,16 @@ def test_compiled_equals_python_over_any_channel(method, channel):
     assert (rp["arrived_s"] == 0).any() and (rp["arrived_s"] == 1).any()
 
 
+def test_compiled_channel_across_blocks_of_draws():
+    """More packets than one block of the links' draws (teleop_mj.laws.channel.BLOCK): the kernels run on the
+    blocks handed over between chunks, the second into the slot of the first."""
+    from teleop_mj.laws.channel import BLOCK
+
+    sc = LIFT.replace({**JITTER_LOSS, "sim.duration": 0.5})
+    rp = _bit_identical(sc, "endob-applied", 6)
+    assert rp.channel["backward"]["sent"] > BLOCK
+
+
 def test_a_diverged_run_stops_alike_on_both_engines():
     """The range check in compiled code: same message, same partial arrays, status diverged."""
     (rc, _), (rp, _) = _both(LIFT.replace({"contact.K_e": 1e11, "sim.duration": 2.0}), "endob")
