@@ -1,54 +1,10 @@
 """The classic bilateral architectures as site halves (teleop_mj.control.sites): pp, pf, 4ch, wave.
 
-Coordinates. Each half works at its lever's tip with the nominal kinematics: s = l q, ds = l dq, and a
-tip force F [N] (positive up) is the motor torque l F. Every half adds its own side's nominal
-compensation b_n(q, dq) + g_n (teleop_mj.params.Nominal), which cancels the levers' nominal negative
-stiffness and damping, and the master a local damper B_m (the true b_m is up to 10 % off the nominal
-one and time-varying). Torques are clipped to tau_max (``saturated`` = 1).
-
-Channel units. What crosses the channel is expressed at the master's scale: a slave position or velocity
-times alpha, a slave force times beta (s_m = alpha s_s and f_h = -beta f_e are the transparent ideal).
-So a transparent channel is lossless, and port powers and energies [J] are master-side: the slave's tip
-power times alpha beta. (The slave's motor supplies the rest: 1 / (alpha beta) = 125 x at lift's
-scaling.) Transparency target: Z_t = (beta / alpha) Z_e.
-
-What each half sends (payload names) and does; the power pair for TDPA (teleop_mj.network.passivity):
-
-* ``pf`` (position-force): master sends (s_m, ds_m); slave sends (f_e,), its force sensor. The slave
-  PD-tracks s_m / alpha with K_s, D_s and feeds its measured f_e forward (k_ff); the master displays
-  -beta f_e as received. Pair: effort beta f_e (slave -> master), flow ds_m (master -> slave).
-* ``pp`` (position-position): master sends (s_m, ds_m); slave sends (f_c,), the force of a PD spring
-  K_s, D_s between s_m / alpha and s_s, which it also applies to its own lever; the master feels
-  -beta f_c. In the master's coordinates this is a PD coupling master -> alpha s_s with gains
-  (beta / alpha) K_s, (beta / alpha) D_s: the force ratio f_h = -beta f_e holds statically and
-  s_m - alpha s_s = alpha f_e / K_s (both checked in tests). The sent f_c is computed from the last
-  master position received before this step (the packet is put together before the torque), so
-  at zero delay the master's force lags one control step behind the slave's spring.
-* ``4ch`` (Lawrence 1993): each side sends (position, velocity, force sensor). Forces at the tips,
-  with Z_m = m_m s, Z_s = m_s s the compensated levers (tip masses m = a_n / l^2) and C_m, C_s local PD
-  controllers (K_m + D_m / s, K_s + D_s / s acting on velocities):
-      master F_cm = -C_m v_m - C_4 alpha v_s - C_2 beta f_e + C_6 F_h
-      slave  F_cs = -C_s v_s + C_1 v_m / alpha + C_3 F_h / beta + C_5' f_e   (F_h = -f_h, the hand's push)
-  with the transparent choice C_1 = Z_s + C_s, C_4 = -(Z_m + C_m), C_2 = 1 + C_6, C_3 = 1 + C_5
-  (Lawrence's C_5 acts on the environment's force on the slave, -f_e, so C_5' = -C_5 = 1 - C_3 here:
-  C_3 = 1 uses the hand force alone, C_3 = 0 the slave's own sensor alone). The Z terms are the remote
-  tip accelerations times the local tip mass, from the received velocities by differences, low-pass
-  filtered (a_filter); ``z`` scales them. Pair: each side's controller force and tip velocity (the
-  4ch channel is no pure power pair: TDPA watches F_cm, v_m and beta F_cs, alpha v_s and can act at
-  zero delay while the coupling stores and returns energy).
-* ``wave`` (position-force over wave variables, Niemeyer and Slotine; teleop_mj.network.wave): the
-  master sends u = sqrt(2 b) ds_m - w, feels F = b ds_m - sqrt(2 b) w; the slave sends
-  w = u - sqrt(2 / b) beta f_e and PD-tracks (the integral of v_sd) / alpha, v_sd = (sqrt(2 b) u -
-  beta f_e) / b, feeding f_e forward. A wave half puts its outgoing wave together in ``send`` from its
-  local reading and the wave received by the previous step (a zero-delay link delivers in a step only
-  what was sent before computing), and keeps to that same pair for its own force or command: the wave
-  loop has one control step of delay each way at zero link delay. Passive for any constant delay; the
-  slave's command drifts from s_m / alpha (no drift compensation). Pair: the waves (u^2 / 2 in,
-  w^2 / 2 out at the master; w^2 / 2 in, u^2 / 2 out at the slave).
-
-Before the first packet a half takes the other side at rest (zeros). Ports: masters are of impedance
-type (they receive a force); the pp, pf and wave slaves of admittance type (they receive a position
-command: TDPA makes the command yield, c f, and integrates that drift); the 4ch slave of impedance type.
+Their equations (coordinates, channel units, what each half sends and does, its port for TDPA) are
+laws, written once in teleop_mj.laws.architectures, whose docstring is the reference; the compiled
+engine runs the same functions (teleop_mj.engine.site_kernels). The classes here hold a half's
+constants and state and call them: the fields of a half's state (F_c, drift, x_sd, ...) read as
+attributes. ``make_sites`` wraps both halves in their TDPA ports (teleop_mj.network.passivity).
 """
 
 from __future__ import annotations
@@ -56,8 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from teleop_mj.network.passivity import TDPA, split
-from teleop_mj.network.wave import check_impedance, master_end, slave_end
+from teleop_mj.laws import architectures as law
+from teleop_mj.network.passivity import TDPA
+from teleop_mj.network.wave import check_impedance
 from teleop_mj.params import Nominal
 
 ARCHITECTURES = {
@@ -100,115 +57,83 @@ class ArchGains:
 
 
 class _Half:
-    """What every architecture half shares: its side's nominal compensation, the torque limit, the scalings."""
+    """A half of kind KIND (teleop_mj.laws.architectures: its STATE and KIND_send, KIND_port, KIND_step),
+    with its side's constants ``c``; ``RX`` floats are the other side's payload before TDPA's E_in."""
 
     PORT_KIND = "impedance"
 
     def __init__(self, side: str, *, l_m: float, l_s: float, alpha: float, beta: float, period: float,
                  tau_max: float, nominal: Nominal, gains: ArchGains):
         self.side, self.alpha, self.beta, self.T, self.tau_max, self.g = side, alpha, beta, period, tau_max, gains
-        n = nominal
-        if side == "master":
-            self.l, self.a_n, self._b = l_m, n.a_mn, (n.b_mn_q, n.b_mn_dq, n.g_mn)
-            scale = 1.0  # channel force per tip force; tip velocity per channel velocity
-        else:
-            self.l, self.a_n, self._b = l_s, n.a_sn, (n.b_sn_q, n.b_sn_dq, n.g_sn)
-            scale = beta / alpha
-        self.m_tip = self.a_n / self.l**2  # kg: nominal tip mass
+        self.c = c = law.constants(side, l_m=l_m, l_s=l_s, alpha=alpha, beta=beta, period=period, tau_max=tau_max,
+                                   nominal=nominal, gains=gains)
+        self.l, self.m_tip = c.l, c.m_tip  # m; kg: nominal tip mass
+        self.a_n = nominal.a_mn if side == "master" else nominal.a_sn
+        scale = 1.0 if side == "master" else beta / alpha  # channel force per tip force
         # TDPA caps in channel units: a = m_tip / T stops the tip in one step (make_sites scales it by
         # passivity.a_max; an explicit damper flips the velocity above 2 m_tip / T); dv_max = 0 is no cap
         self.A_MAX = scale * self.m_tip / period
         self.DV_MAX = gains.dv_max if gains.dv_max > 0 else math.inf
+        self._send, self._port, self._step = (getattr(law, f"{self.KIND}_{x}") for x in ("send", "port", "step"))
+        self._rx0 = (0.0,) * self.RX
         self.reset()
 
     def reset(self) -> None:
-        self.saturated = 0.0
-        self.F_c = 0.0  # the coupling force on this tip [N] (logged)
+        self.s = law.zero(self.STATE)
 
-    def _torque(self, local, F_tip: float) -> float:
-        bq, bdq, g = self._b
-        tau = bq * local.q + bdq * local.dq + g + self.l * F_tip
-        lim = self.tau_max
-        self.saturated = 1.0 if (tau > lim or tau < -lim) else 0.0
-        return max(-lim, min(lim, tau))
+    def __getattr__(self, name):  # the state's fields: F_c, saturated, drift, ...
+        s = self.__dict__.get("s")
+        if s is not None and name in s._fields:
+            return getattr(s, name)
+        raise AttributeError(name)
+
+    def send(self, local) -> tuple:
+        payload, self.s = self._send(self.c, self.s, local.q, local.dq, local.f)
+        return payload
+
+    def port(self, local, remote):
+        have = remote is not None
+        p_in, p_out, F, v, self.s = self._port(self.c, self.s, local.q, local.dq, local.f, have,
+                                               remote if have else self._rx0)
+        return p_in, p_out, F, v
+
+    def step(self, local, remote, pc: float = 0.0, dv_drift: float = 0.0) -> float:
+        have = remote is not None
+        tau, self.s = self._step(self.c, self.s, local.q, local.dq, local.f, have, remote if have else self._rx0,
+                                 pc, dv_drift)
+        return tau
 
     def log_values(self) -> tuple:
-        return (self.F_c,)
+        return (self.s.F_c,)
 
 
 class ForceMaster(_Half):
     """pf / pp master: sends (s_m, ds_m), feels -beta x the force received (f_e for pf, f_c for pp)."""
 
+    KIND, STATE, RX = "fm", law.ForceMaster, 1
     PAYLOAD = ("s_m", "ds_m")
     LOG = ("F_c_m",)
-
-    def send(self, local) -> tuple:
-        return (self.l * local.q, self.l * local.dq)
-
-    def port(self, local, remote):
-        F = self.beta * remote[0] if remote is not None else 0.0
-        return split(F, self.l * local.dq)
-
-    def step(self, local, remote, pc: float = 0.0) -> float:
-        v = self.l * local.dq
-        F = self.beta * remote[0] if remote is not None else 0.0
-        self.F_c = -(F + pc * v)
-        return self._torque(local, self.F_c - self.g.B_m * v)
 
 
 class _TrackingSlave(_Half):
     """pf / pp slave: PD-tracks the master's position / alpha, plus the TDPA drift; admittance port."""
 
+    STATE, RX = law.Tracking, 2
     PORT_KIND = "admittance"
     LOG = ("F_c_s", "drift_s")
 
-    def reset(self) -> None:
-        super().reset()
-        self.drift = 0.0  # m (channel units): the TDPA controller's accumulated yield of the command
-        self.x_rx = self.v_rx = 0.0  # the master's position, velocity last received
-        self.F_sent = 0.0  # channel units
-
     def log_values(self) -> tuple:
-        return (self.F_c, self.drift)
-
-    def _pd(self, local, x_ch: float, v_ch: float) -> float:
-        a, g = self.alpha, self.g
-        return g.K_s * (x_ch / a - self.l * local.q) + g.D_s * (v_ch / a - self.l * local.dq)
-
-    def port(self, local, remote):
-        v_rx = remote[1] if remote is not None else 0.0
-        return split(self.F_sent, -v_rx)
-
-    def step(self, local, remote, pc: float = 0.0, dv_drift: float = 0.0) -> float:
-        if remote is not None:
-            self.x_rx, self.v_rx = remote
-        dv = -pc * self.F_sent + dv_drift  # TDPA's yield, and its drift compensation pulling it back
-        self.drift += dv * self.T
-        self.F_c = self._pd(local, self.x_rx + self.drift, self.v_rx + dv)
-        return self._torque(local, self.F_c + self._feedforward(local))
+        return (self.s.F_c, self.s.drift)
 
 
 class PFSlave(_TrackingSlave):
+    KIND = "pf_slave"
     PAYLOAD = ("f_e",)
-
-    def send(self, local) -> tuple:
-        self.F_sent = self.beta * local.f
-        return (local.f,)
-
-    def _feedforward(self, local) -> float:
-        return self.g.k_ff * local.f
 
 
 class PPSlave(_TrackingSlave):
+    KIND = "pp_slave"
     PAYLOAD = ("f_c",)
-
-    def send(self, local) -> tuple:
-        f_c = self._pd(local, self.x_rx + self.drift, self.v_rx)
-        self.F_sent = self.beta * f_c
-        return (f_c,)
-
-    def _feedforward(self, local) -> float:
-        return 0.0
 
 
 class _FourChannel(_Half):
@@ -217,134 +142,50 @@ class _FourChannel(_Half):
     ``port`` (called by TDPA before ``step``) computes the step's controller force once; ``step`` uses it.
     """
 
+    STATE, RX = law.FourChannel, 3
+
     def reset(self) -> None:
         super().reset()
-        self.rx = (0.0, 0.0, 0.0)
-        self.v_prev = 0.0
-        self.acc = 0.0  # filtered remote tip acceleration [m/s^2], channel units
-        self._pending = None  # this step's controller force [N, this tip] when port() computed it
-
-    def send(self, local) -> tuple:
-        return (self.l * local.q, self.l * local.dq, local.f)
-
-    def _controller_force(self, local, remote) -> float:
-        if remote is not None:
-            self.rx = remote
-        v = self.rx[1] * (self.alpha if self.side == "master" else 1.0)  # remote velocity, channel units
-        raw = (v - self.v_prev) / self.T
-        self.v_prev = v
-        self.acc += self.T / (self.g.a_filter + self.T) * (raw - self.acc)
-        return self._coupling(local)
-
-    def _to_channel(self) -> tuple[float, float]:
-        """(channel force per tip force, channel velocity per tip velocity)."""
-        return (1.0, 1.0) if self.side == "master" else (self.beta, self.alpha)
+        self._pending = False  # port() computed this step's controller force
 
     def port(self, local, remote):
-        self._pending = F = self._controller_force(local, remote)
-        sf, sv = self._to_channel()
-        return split(-sf * F, sv * self.l * local.dq)
+        self._pending = True
+        return super().port(local, remote)
 
-    def step(self, local, remote, pc: float = 0.0) -> float:
-        F = self._pending if self._pending is not None else self._controller_force(local, remote)
-        self._pending = None
-        v = self.l * local.dq
-        sf, sv = self._to_channel()
-        self.F_c = F - pc * sv * v / sf  # TDPA: channel force + a (channel velocity)
-        B = self.g.B_m if self.side == "master" else 0.0
-        return self._torque(local, self.F_c - B * v)
+    def step(self, local, remote, pc: float = 0.0, dv_drift: float = 0.0) -> float:
+        if not self._pending:
+            super().port(local, remote)
+        self._pending = False
+        return super().step(local, remote, pc, dv_drift)
 
 
 class FourChannelMaster(_FourChannel):
+    KIND = "four_master"
     PAYLOAD = ("s_m", "ds_m", "f_h")
     LOG = ("F_c_m",)
 
-    def _coupling(self, local) -> float:
-        g, a = self.g, self.alpha
-        x_s, v_s, f_e = self.rx
-        x, v = self.l * local.q, self.l * local.dq
-        F_h = -local.f  # the hand's push, up
-        return (g.z * self.m_tip * self.acc + g.K_m * (a * x_s - x) + g.D_m * (a * v_s - v)
-                - g.C_2 * self.beta * f_e + (g.C_2 - 1.0) * F_h)
-
 
 class FourChannelSlave(_FourChannel):
+    KIND = "four_slave"
     PAYLOAD = ("s_s", "ds_s", "f_e")
     LOG = ("F_c_s",)
-
-    def _coupling(self, local) -> float:
-        g, a, b = self.g, self.alpha, self.beta
-        x_m, v_m, f_h = self.rx
-        x, v = self.l * local.q, self.l * local.dq
-        return (g.z * self.m_tip * self.acc / a + g.K_s * (x_m / a - x) + g.D_s * (v_m / a - v)
-                + g.C_3 * (-f_h) / b + (1.0 - g.C_3) * local.f)
 
 
 class WaveMaster(_Half):
     """wave master: sends u, feels F = b ds_m - sqrt(2 b) w (w received by the previous step)."""
 
+    KIND, STATE, RX = "wave_master", law.WaveMaster, 1
     PAYLOAD = ("u",)
     LOG = ("F_c_m",)
 
-    def reset(self) -> None:
-        super().reset()
-        self.w_held = 0.0  # the wave received by the previous step
-        self.u = self.F = self.v = 0.0
-
-    def send(self, local) -> tuple:
-        self.v = self.l * local.dq
-        self.F, self.u = master_end(self.v, self.w_held, self.g.b)
-        return (self.u,)
-
-    def port(self, local, remote):
-        return (0.5 * self.u * self.u, 0.5 * self.w_held * self.w_held, self.F, self.v)
-
-    def step(self, local, remote, pc: float = 0.0) -> float:
-        v = self.l * local.dq
-        self.F_c = -(self.F + pc * v)
-        if remote is not None:
-            self.w_held = remote[0]
-        return self._torque(local, self.F_c - self.g.B_m * v)
-
 
 class WaveSlave(_Half):
-    """wave slave: its controller force F_s (PD on the integrated command, plus k_ff f_e) is the load the
-    channel moves; sends w = u - sqrt(2 / b) F_s and tracks v_sd = (sqrt(2 b) u - F_s) / b.
+    """wave slave: its controller force F_s is the load the channel moves; sends w, tracks v_sd."""
 
-    F_s depends on v_sd through the PD's damping: the pair is solved in closed form (Niemeyer and Slotine's
-    slave), which also terminates the channel in the PD's damping (b ~ beta D_s / alpha reflects little).
-    """
-
+    KIND, STATE, RX = "wave_slave", law.WaveSlave, 1
     PAYLOAD = ("w",)
     LOG = ("F_c_s",)
     PORT_KIND = "admittance"
-
-    def reset(self) -> None:
-        super().reset()
-        self.u_held = 0.0  # the wave received by the previous step
-        self.w = self.F_s = self.v_sd = 0.0
-        self.x_sd = 0.0  # m (channel units): the integrated velocity command
-
-    def send(self, local) -> tuple:
-        a, be, g, b = self.alpha, self.beta, self.g, self.g.b
-        r = math.sqrt(2.0 * b)
-        e_x = self.x_sd / a - self.l * local.q
-        rest = g.K_s * e_x + g.D_s * (r * self.u_held / (a * b) - self.l * local.dq) + g.k_ff * local.f
-        self.F_s = be * rest / (1.0 + be * g.D_s / (a * b))
-        self.v_sd, self.w = slave_end(self.u_held, self.F_s, b)
-        return (self.w,)
-
-    def port(self, local, remote):
-        return (0.5 * self.w * self.w, 0.5 * self.u_held * self.u_held, self.F_s, -self.v_sd)
-
-    def step(self, local, remote, pc: float = 0.0) -> float:
-        a, g = self.alpha, self.g
-        v_cmd = self.v_sd - pc * self.F_s
-        self.F_c = g.K_s * (self.x_sd / a - self.l * local.q) + g.D_s * (v_cmd / a - self.l * local.dq)
-        self.x_sd += v_cmd * self.T
-        if remote is not None:
-            self.u_held = remote[0]
-        return self._torque(local, self.F_c + g.k_ff * local.f)
 
 
 _HALVES = {"pp": (ForceMaster, PPSlave), "pf": (ForceMaster, PFSlave),

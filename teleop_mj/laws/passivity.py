@@ -1,0 +1,103 @@
+"""Time-domain passivity (TDPA): the passivity observer and controller of one channel port, one step (``step``).
+
+Ryu, Kwon and Hannaford 2004; Artigas et al. 2011 (the energy each side puts in travels with its packets).
+
+Port energies. At each port the power entering the channel from that site, P = F v, is split into its
+input part (P > 0) and output part (P < 0); each is summed: E_in, E_out >= 0 [J]. (A site half may split
+differently where its channel has a natural split: a wave port counts u^2 / 2 in and w^2 / 2 out.)
+Each side sends its E_in with every packet. The channel has been passive, as seen at this port, while
+
+    W = E_in_there (as received) - E_out_here + E_pc_here >= 0
+
+with E_pc the energy this port's passivity controller has dissipated so far. Since the E_in received
+is never newer than the true one, W_master + W_slave >= 0 implies the two-port (channel + controllers)
+has generated no energy: ``W`` of both halves is what TwoSites logs as E_net.
+
+Timing. A packet sent at step k is put together before the step's torques are computed, so it carries
+E_in up to step k - 1; each side compares it with its own E_out up to step k - 1 too. On a zero-delay
+link both sides thus account the same steps, and a channel that only carries a power pair
+(an effort one way, a flow the other: ``pp``, ``pf``, ``wave``) shows W = 0 exactly: TDPA never acts.
+A deficit found at step k is dissipated in step k (one control period late).
+
+Controllers (only while W < 0, and only the deficit):
+* impedance type (the port's site receives a force): F <- F + a v, a = -W / (T v^2) [N s/m], at most
+  ``a_max``;
+* admittance type (the port's site receives a velocity or position command, e.g. a PD-tracking
+  slave): v <- v + c F, c = -W / (T F^2) [m/(N s)], with |c F| at most ``dv_max`` [m/s]. The command the
+  slave tracks then drifts from the master's position (``drift_tau`` > 0 pulls it back, below).
+Both add exactly the dissipated energy a v^2 T (c F^2 T) to E_pc; nothing acts when v (F) is ~0.
+
+Caps. The deficit is never dropped: W is a running balance, so what a capped controller could not
+dissipate in one step stays in W and is dissipated in the next steps. What a cap does is let that
+remainder grow while the port keeps generating energy faster than the capped controller dissipates
+it; then W < 0 persists and passivity is not guaranteed. ``capped`` is 1 in each step where the
+controller wanted more than its cap: the loop logs it, the metrics count it and teleop_mj.health warns.
+(With W < 0 and v or F ~ 0 the controller cannot act; that deficit also waits in W.) ``a_max = inf``, ``dv_max = inf`` are uncapped.
+
+Drift compensation (``drift_tau`` > 0, admittance ports whose half keeps a ``drift``: pp, pf). The
+yields c F accumulate into an offset of the slave's command from the master's position. As in the
+energy-bounded drift compensators of the TDPA literature (Chawda, Van Quang, O'Malley and Ryu 2014;
+reviewed and extended by Coelho et al. 2019, "Multi-DoF Time Domain Passivity Approach based Drift
+Compensation for Telemanipulation"), the port spends energy it has in surplus (W > 0) to move the
+command back; here a proportional pull dv_d = -drift / drift_tau, its energy F dv_d T never more than
+W (so W stays >= 0; a dv_d that dissipates is always taken). It enters E_pc as -F dv_d T.
+
+The law: ``step(c, s, ...)`` with the port's constants ``c`` (``Port``: admittance 1.0 / impedance 0.0,
+the period T, the caps, act, drift_tau) and its state ``s`` (``State``), both namedtuples of floats,
+returns the new state; jitable (teleop_mj.laws), so the Python engine's classes
+(teleop_mj.network.passivity) and the compiled engine's kernels (teleop_mj.engine.site_kernels) run
+this one source.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+from teleop_mj.laws import jitable
+
+TINY = 1e-14  # v^2 [m^2/s^2] or F^2 [N^2] below which the controller cannot dissipate (v ~ 0)
+
+# admittance: 1.0 for an admittance port (the site receives a command), 0.0 for impedance; act: 1.0 when the
+# controller acts (else observer only); a_max [N s/m], dv_max [m/s] (inf: no cap); drift_tau [s] (0: none)
+Port = namedtuple("Port", ("admittance", "T", "a_max", "dv_max", "act", "drift_tau"))
+# E_in, E_out, E_pc [J] summed to the previous step; W [J] the balance after this step's controller; damping:
+# a [N s/m] or c [m/(N s)] applied this step; capped: 1.0 when the cap kept it from the whole deficit;
+# dv_drift [m/s]: this step's drift-compensating velocity
+State = namedtuple("State", ("E_in", "E_out", "E_pc", "W", "damping", "capped", "dv_drift"))
+ZERO = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@jitable
+def step(c, s, p_in, p_out, F, v, E_in_there, drift):
+    """This step's port: power in and out [W] (both >= 0), its force and velocity, the other side's E_in as
+    received, and the half's command drift [m] (used with drift_tau > 0). The new state: its ``damping`` is
+    what the half applies now (0 unless the channel is in deficit), ``dv_drift`` the drift correction."""
+    T = c.T
+    E_pc = s.E_pc
+    W = E_in_there - s.E_out + E_pc  # both energies up to the previous step
+    pc = dv_d = 0.0
+    capped = False
+    if W < 0.0 and c.act != 0.0:
+        x2 = F * F if c.admittance != 0.0 else v * v
+        if x2 > TINY:  # else the deficit waits for the port to move (it stays in W)
+            want = -W / (T * x2)
+            cap = c.dv_max / math.sqrt(x2) if c.admittance != 0.0 else c.a_max
+            pc = cap if cap < want else want
+            capped = want > cap
+            E_pc += pc * x2 * T
+    elif c.drift_tau > 0.0 and c.act != 0.0 and drift != 0.0:
+        dv_d = -drift / c.drift_tau
+        work = F * dv_d * T  # energy the correction takes from the port's surplus
+        if work > W:
+            dv_d *= W / work
+        E_pc -= F * dv_d * T
+    return State(s.E_in + p_in * T, s.E_out + p_out * T, E_pc, E_in_there - s.E_out + E_pc, pc,
+                 1.0 if capped else 0.0, dv_d)
+
+
+@jitable
+def split(F, v):
+    """A port's (p_in, p_out, F, v) from its power pair: P = F v split by sign."""
+    p = F * v
+    return (p, 0.0, F, v) if p > 0.0 else (0.0, -p, F, v)
