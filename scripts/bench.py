@@ -2,6 +2,7 @@
 
     python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json] [--no-artifacts] [--no-memory]
                             [--video-only] [--video-seconds 3] [--recording-only] [--channel-only]
+                            [--architectures-only]
 
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
@@ -24,6 +25,9 @@ and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on
                from the rig camera, for both looks (--quality fast, the default, and full), alternated
                in one run (best of --repeats each), and their ratio fast / full; and a frame's time in
                bare ``mj_step`` steps timed between the renders, so fps here = 1 / (that x your bare step);
+* architectures: one step of the 10 s run of pp, pf, 4ch and wave with TDPA over the lossy channel
+               (ARCH_CHANNEL: 50 ms, 5 ms jitter, 1 % loss) on the compiled engine over bare nstep (the goal: <= 1.4), the Python
+               engine's ratio beside it, interleaved per repeat (--architectures-only: only these);
 * memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 1, 3 and 12 cycles
                (10, 30 and 120 s, logged at 1 kHz), and 3 cycles logged every step, each in a fresh process.
 """
@@ -74,6 +78,8 @@ def main(argv=None) -> int:
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
     ap.add_argument("--channel-only", action="store_true", help="measure only the lossy channel's figure")
+    ap.add_argument("--architectures-only", action="store_true",
+                    help="measure only pp, pf, 4ch, wave with TDPA over the channel, compiled and Python / bare nstep")
     ap.add_argument("--against", metavar="TREE", help="also time the 10 s run's loop in another source tree of"
                     " teleop_mj (e.g. `git worktree add /tmp/old REV`), interleaved with this tree's Python engine")
     args = ap.parse_args(argv)
@@ -82,6 +88,9 @@ def main(argv=None) -> int:
         return 0
     if args.channel_only:
         _report(lossy_channel(preset(args.scenario), args.repeats), args.json)
+        return 0
+    if args.architectures_only:
+        _report(architectures(args.scenario, args.repeats), args.json)
         return 0
     if args.video_only:
         out = video_fps(preset(args.scenario), args.controller, args.repeats, args.video_seconds)
@@ -134,6 +143,7 @@ def main(argv=None) -> int:
             out["recording_over_sim"] = rec["wall_s"] / r.wall_s
         out.update(recording_cost(args.scenario, args.controller, args.repeats))
         out.update(video_fps(sc, args.controller, args.repeats, args.video_seconds))
+    out.update(architectures(args.scenario, args.repeats))
     if args.memory:
         for cycles in (1, 3, 12):
             out[f"peak_rss_MB_lift_cycles_{cycles}"] = _peak_rss_mb(cycles)
@@ -178,6 +188,39 @@ def lossy_channel(sc, repeats: int, controller: str = "endob-applied") -> dict:
             "lossy_python_us": b["python"] * 1e6, "lossy_bare_nstep_us": min(b["bare_c"], b["bare_p"]) * 1e6,
             "lossy_compiled_over_bare_nstep": b["compiled"] / b["bare_c"],
             "lossy_python_over_bare_nstep": b["python"] / b["bare_p"]}
+
+
+ARCHITECTURES = ("pp", "pf", "4ch", "wave")
+ARCH_CHANNEL = {**LOSSY, "passivity.tdpa": True}  # TDPA acts (pp, pf, 4ch) over this channel
+
+
+def architectures(scenario: str, repeats: int) -> dict:
+    """Per step of the run, for each classic architecture with TDPA over ARCH_CHANNEL: compiled / bare nstep
+    and Python / bare nstep, the bare loop timed beside each pair of runs (best of ``repeats`` each)."""
+    sc = preset(scenario).replace(ARCH_CHANNEL)
+    plant = LiftPlant(sc)
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    compiled, python = sc.replace({"sim.engine": "compiled"}), sc.replace({"sim.engine": "python"})
+    simulate(compiled.replace({"sim.duration": 0.01}), ARCHITECTURES[0])  # load the kernels once
+    best: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for name in ARCHITECTURES:
+            plant.reset()
+            best.setdefault("arch_bare_nstep_us", []).append(per_step(bare_nstep, 100_000) * 1e6)
+            for engine, run in (("compiled", compiled), ("python", python)):
+                r = simulate(run, name)
+                assert r.engine["name"] == engine and r.status == "ok", (name, r.engine, r.status)
+                best.setdefault(f"{name}_tdpa_{engine}_us", []).append(r.wall_s / r.steps * 1e6)
+    out = {k: min(v) for k, v in best.items()}
+    for name in ARCHITECTURES:
+        for engine in ("compiled", "python"):
+            out[f"{name}_tdpa_{engine}_over_bare_nstep"] = out[f"{name}_tdpa_{engine}_us"] / out["arch_bare_nstep_us"]
+    out["arch_channel"] = ", ".join(f"{k} = {v}" for k, v in ARCH_CHANNEL.items())
+    return out
 
 
 def against(tree: str, scenario: str, controller: str, repeats: int) -> dict:

@@ -192,7 +192,6 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
     for ch in ({"channel.jitter": 0.001}, {"channel.loss": 0.01}, {"channel.rate_hz": 1000.0}):
         assert choose(LIFT.replace(ch), "endob")[0] == "compiled", ch
     for sc, ctrl, why in [
-        (LIFT, "pp", "not one of the paper's methods"),
         (LIFT.replace({"operator.excitation": "chirp"}), "endob", "operator.excitation"),
         (LIFT, make_controller("endob", LIFT, l_m=0.5, l_s=0.5, dt=1e-4), "Python object"),
     ]:
@@ -201,8 +200,9 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
         with pytest.raises(ValueError, match="sim.engine = compiled cannot run this: .*" + why.split()[0]):
             choose(sc.replace({"sim.engine": "compiled"}), ctrl)
     assert choose(LIFT.replace({"sim.engine": "python"}), "endob") == ("python", "sim.engine = python")
-    r = simulate(LIFT.replace({"sim.duration": 0.01}), "pp")
-    assert r.engine["name"] == "python" and "pp" in r.engine["reason"]
+    r = simulate(LIFT.replace({"sim.duration": 0.01, "operator.excitation": "chirp"}), "pp")
+    assert r.engine["name"] == "python" and "excitation" in r.engine["reason"]
+    assert choose(LIFT.replace({"passivity.tdpa": True, "channel.loss": 0.01}), "wave")[0] == "compiled"
 
 
 def test_summary_json_names_the_engine_and_its_compile_time():
@@ -254,7 +254,8 @@ def test_a_python_run_during_a_compiled_one_is_not_touched_by_its_callback():
 def test_cli_refuses_sim_engine_compiled_it_cannot_cover_before_simulating(tmp_path, capsys):
     from teleop_mj.cli import main
 
-    code = main(["run", "--controller", "pp", "--set", "sim.engine=compiled", "--out", str(tmp_path / "r"),
+    code = main(["run", "--controller", "pp", "--set", "sim.engine=compiled", "--set", "operator.excitation=chirp",
+                 "--out", str(tmp_path / "r"),
                  "--no-video", "--no-rerun", "--no-figures", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "sim.engine = compiled cannot run this" in err

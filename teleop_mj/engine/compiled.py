@@ -31,8 +31,9 @@ import mujoco
 import numpy as np
 
 from teleop_mj.control.controller import BilateralTSM, Measurement
-from teleop_mj.control.sites import AppliedSite
+from teleop_mj.control.sites import AppliedSite, PaperSite
 from teleop_mj.engine import kernels as K
+from teleop_mj.engine import site_kernels
 from teleop_mj.engine.step import (NOISE_BLOCK, WARNING_CHECK, Diverged, Sensors, channel_hint, check_state,
                                    check_warnings, next_row, run_result)
 from teleop_mj.laws.operator import Path
@@ -139,6 +140,7 @@ def _callback_shielded():
 # ------------------------------------------------------------------ what the engine covers
 def uncovered(scenario, controller, plant) -> str:
     """Why the compiled engine cannot run this, or "" when it can."""
+    from teleop_mj.control.architectures import ARCHITECTURES
     from teleop_mj.control.controller import METHODS
     from teleop_mj.control.sites import SPLITS
 
@@ -146,15 +148,13 @@ def uncovered(scenario, controller, plant) -> str:
         return "numba is not installed (pip install numba)"
     if not isinstance(controller, str):
         return "the controller is a Python object (a user's controller runs on the Python engine)"
-    if controller not in METHODS and controller not in SPLITS:
-        return (f"controller {controller!r} is not one of the paper's methods or their causal splits"
-                f" ({', '.join((*METHODS, *SPLITS))})")
+    if controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
+        return (f"controller {controller!r} is not a built-in controller"
+                f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
     if plant is not None and plant.k != 0:
         return "the plant passed in has already advanced"
     if scenario.operator.excitation != "none":
         return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
-    if scenario.passivity.tdpa:
-        return "passivity.tdpa = true"
     return ""
 
 
@@ -162,7 +162,8 @@ def uncovered(scenario, controller, plant) -> str:
 def _params(scenario, plant, controller) -> np.ndarray:
     sim = scenario.sim
     two = not isinstance(controller, BilateralTSM)
-    law = controller.master.law if two else controller
+    arch = two and not isinstance(controller.master, PaperSite)  # a classic architecture's TDPA-wrapped halves
+    law = None if arch else controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
     P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
@@ -176,11 +177,15 @@ def _params(scenario, plant, controller) -> np.ndarray:
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    K.put(P, "LAW", law.constants)
-    for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
-        if obs is not None:
-            K.put(P, block, obs.spec)
-            K.put(P, gains, obs.L_w)
+    if arch:
+        site_kernels.put(P, K.P_SITE_M, controller.master)
+        site_kernels.put(P, K.P_SITE_S, controller.slave)
+    else:
+        K.put(P, "LAW", law.constants)
+        for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
+            if obs is not None:
+                K.put(P, block, obs.spec)
+                K.put(P, gains, obs.L_w)
     if two:
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
@@ -217,7 +222,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = K.net_width(P[K.P_APPLIED] != 0.0)
+    net_width = (site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
+                 else K.net_width(P[K.P_APPLIED] != 0.0))
     assert not two or net_width == len(c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0

@@ -4,9 +4,11 @@ The functions here are decorated with ``njit`` (numba, ``cache=True``, keyed on 
 teleop_mj.engine.jitcache): the compiled engine (teleop_mj.engine.compiled) calls them inside MuJoCo's
 control callback. They hold no equation of their own: each step calls the same functions of
 teleop_mj.laws (plant, operator, observer, tsm, torque_map) that the Python engine's classes call, and
-only moves the state between those functions and the arrays below. tests/test_engine.py holds
-``control_step`` equal to the Python engine bit for bit on every method, kinematics, noise and
-channel combination the compiled engine covers (teleop_mj.laws says what keeps the bits equal).
+only moves the state between those functions and the arrays below; the classic architectures' sites
+and their TDPA ports are teleop_mj.engine.site_kernels, called from the two-site path of ``control``.
+tests/test_engine.py (test_engine_arch.py) holds ``control_step`` equal to the Python engine bit for bit
+on every method (architecture), kinematics, noise and channel combination the compiled engine covers
+(teleop_mj.laws says what keeps the bits equal).
 
 Layouts: ``P`` holds a run's constants (the laws' namedtuples as blocks of their fields, rebuilt by
 name here: ``Law(*block(P, P_LAW, N_LAW))``), ``S`` the loop's state, ``LS`` one row per control law
@@ -19,55 +21,13 @@ from __future__ import annotations
 
 import math
 
+from teleop_mj.engine import site_kernels as sites
+from teleop_mj.engine.jit import block, njit, numba  # noqa: F401 (numba: teleop_mj.engine.compiled asks)
 from teleop_mj.laws import channel as channel_law
 from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import operator as operator_law
 from teleop_mj.laws import plant as plant_law
 from teleop_mj.laws import tsm as tsm_law
-
-try:
-    import numba
-    from llvmlite import ir
-    from numba.core import types
-    from numba.extending import intrinsic
-
-    from teleop_mj.engine import jitcache
-
-    jitcache.install()  # before the first njit(cache=True): the cache is keyed on the laws' sources too
-
-    # error_model="numpy": IEEE division (no zero checks; none of the kernels divides by a possible 0)
-    njit = numba.njit(cache=True, error_model="numpy")
-
-    @intrinsic
-    def block(typingctx, a, at, n):
-        """(a[at], ..., a[at + n - 1]) of a C-contiguous 1-d array, n a literal: n loads, no bounds check.
-        numba's to_fixed_tuple sets one item of the tuple per loop trip and copies the whole tuple each
-        time (n^2 moves: 1225 for the law's 35 constants, most of law_step's time)."""
-        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
-                and isinstance(n, types.IntegerLiteral) and isinstance(at, types.Integer)):
-            return None
-        count = n.literal_value
-        tup = types.UniTuple(a.dtype, count)
-
-        def codegen(context, builder, sig, args):
-            data = context.make_array(sig.args[0])(context, builder, args[0]).data
-            start = context.cast(builder, args[1], sig.args[1], types.intp)
-            out = context.get_constant_undef(tup)
-            for i in range(count):
-                ptr = builder.gep(data, [builder.add(start, ir.Constant(start.type, i))])
-                out = builder.insert_value(out, builder.load(ptr), i)
-            return out
-
-        return tup(a, at, n), codegen
-except ImportError:  # the Python engine runs without numba; the compiled engine says it is missing
-    numba = None
-
-    def njit(fn):
-        fn.py_func = fn
-        return fn
-
-    def block(a, at, n):
-        return tuple(a[at:at + n])
 
 
 def _layout(*names_sizes):
@@ -92,7 +52,8 @@ _P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), 
                      ("CONTACT", N_CONTACT), ("GEOMETRY", N_GEOMETRY), ("PIVOT_M", N_PIVOT), ("PIVOT_S", N_PIVOT),
                      ("TERMS", N_TERMS), ("INERTIA", N_INERTIA), ("HAND", N_HAND), ("PATH", N_PATH),
                      ("NOISE_BLOCK", 1), ("LAW", N_LAW), ("OBS_P", N_SPEC), ("OBS_F", N_SPEC), ("LP", OBS_WIDTH),
-                     ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1))
+                     ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1), ("SITE_M", sites.SITE_SIZE),
+                     ("SITE_S", sites.SITE_SIZE))
 P_DT, P_N, P_L, P_DECIM, P_NOISY, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "TWO"))
 P_APPLIED = _P["APPLIED"]  # the two sites are AppliedSite halves (the causal splits), else PaperSite
 P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH = (
@@ -100,6 +61,9 @@ P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH 
 P_NOISE_BLOCK = _P["NOISE_BLOCK"]
 P_LAW, P_OBS_P, P_OBS_F, P_LP, P_LF = (_P[k] for k in ("LAW", "OBS_P", "OBS_F", "LP", "LF"))
 P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
+# the classic architectures' sites (teleop_mj.engine.site_kernels): P[P_SITE_M] is the master's kind, 0 for the
+# paper's sites; their states in LS[0] (master), LS[1] (slave) from LS_SITE on
+P_SITE_M, P_SITE_S = _P["SITE_M"], _P["SITE_S"]
 
 
 def put(P, block: str, values) -> None:
@@ -137,6 +101,8 @@ _LS, LS_SIZE = _layout(("FORCE_LOOP", 1), ("U_P", 1), ("U_F", 1), ("D_P_HAT", 1)
 LS_FORCE_LOOP, LS_U_P, LS_U_F, LS_D_P_HAT, LS_D_F_HAT, LS_SAT, LS_XP, LS_XF = (
     _LS[k] for k in ("FORCE_LOOP", "U_P", "U_F", "D_P_HAT", "D_F_HAT", "SAT", "XP", "XF"))
 LS_V_P, LS_V_F, LS_Q_M, LS_Q_S, LS_TAU_M, LS_TAU_S = (_LS[k] for k in ("V_P", "V_F", "Q_M", "Q_S", "TAU_M", "TAU_S"))
+LS_SITE = LS_XP  # an architecture's site keeps its state where the paper's observers would (u_P .. stay 0)
+assert LS_SITE + sites.ROW_SIZE <= LS_SIZE and sites.PAYLOAD <= 5
 
 LOG_WIDTH = 22  # len(teleop_mj.result.LOG_COLUMNS); + 6 NEXT_COLUMNS when decimated
 PAYLOAD = 5  # (q, dq, f, contact, the torque applied the step before) per packet; PaperSite sends the first 4
@@ -283,13 +249,17 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
         mf_h, mf_e = f_h + NOISE[w + 4], f_e + NOISE[w + 5]
     prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
     two = P[P_TWO] != 0.0
+    arch = P[P_SITE_M] != 0.0
     have_m = have_s = False
     applied = P[P_APPLIED] != 0.0
     rq_s = rdq_s = rf_e = rc_e = rt_s = rq_m = rdq_m = rf_h = rc_h = rt_m = 0.0
     if two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
-        # each packet also carries the torque its site applied at the previous step (AppliedSite.send)
-        channel_law.push(RF, j, (mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0, prev_m))
-        channel_law.push(RB, j, (mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0, prev_s))
+        if arch:  # a classic architecture's packets (site_kernels.send); its halves' torques below
+            channel_law.push(RF, j, sites.send(P, P_SITE_M, LS[0], LS_SITE, mq_m, mdq_m, mf_h))
+            channel_law.push(RB, j, sites.send(P, P_SITE_S, LS[1], LS_SITE, mq_s, mdq_s, mf_e))
+        else:  # each packet also carries the torque its site applied at the previous step (AppliedSite.send)
+            channel_law.push(RF, j, (mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0, prev_m))
+            channel_law.push(RB, j, (mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0, prev_s))
         channel_law.pull(RB, j)
         channel_law.pull(RF, j)
         # a packet held at the master (from the slave), at the slave: its payload, else the other site at rest
@@ -299,15 +269,20 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             rq_s, rdq_s, rf_e, rc_e, rt_s = RB[h], RB[h + 1], RB[h + 2], RB[h + 3], RB[h + 4]
         if have_s:
             rq_m, rdq_m, rf_h, rc_h, rt_m = RF[h], RF[h + 1], RF[h + 2], RF[h + 3], RF[h + 4]
-        if applied and j > 0:  # AppliedSite.step: the deferred update, with the other site's applied torque
-            law_observe(P, LS[0], 0.0, rt_s - LS[0, LS_TAU_S])
-            law_observe(P, LS[1], rt_m - LS[1, LS_TAU_M], 0.0)
-        tau_m, _ = law_step(P, LS[0], mq_m, mdq_m, rq_s, rdq_s, mf_h, rf_e, c_h, rc_e > 0.5, applied)
-        _, tau_s = law_step(P, LS[1], rq_m, rdq_m, mq_s, mdq_s, rf_h, mf_e, rc_h > 0.5, c_e, applied)
-        # each site applies only its own row: a step saturates where an applied torque was clipped (PaperSite)
-        lim = P[P_LAW + LAW_TAU_MAX]
-        sat = 1.0 if ((LS[0, LS_SAT] != 0.0 and abs(tau_m) >= lim) or (LS[1, LS_SAT] != 0.0 and abs(tau_s) >= lim)) \
-            else 0.0
+        if arch:
+            tau_m, sat_m = sites.step(P, P_SITE_M, LS[0], LS_SITE, mq_m, mdq_m, mf_h, have_m, (rq_s, rdq_s, rf_e, rc_e))
+            tau_s, sat_s = sites.step(P, P_SITE_S, LS[1], LS_SITE, mq_s, mdq_s, mf_e, have_s, (rq_m, rdq_m, rf_h, rc_h))
+            sat = 1.0 if (sat_m != 0.0 or sat_s != 0.0) else 0.0
+        else:
+            if applied and j > 0:  # AppliedSite.step: the deferred update, with the other site's applied torque
+                law_observe(P, LS[0], 0.0, rt_s - LS[0, LS_TAU_S])
+                law_observe(P, LS[1], rt_m - LS[1, LS_TAU_M], 0.0)
+            tau_m, _ = law_step(P, LS[0], mq_m, mdq_m, rq_s, rdq_s, mf_h, rf_e, c_h, rc_e > 0.5, applied)
+            _, tau_s = law_step(P, LS[1], rq_m, rdq_m, mq_s, mdq_s, rf_h, mf_e, rc_h > 0.5, c_e, applied)
+            # each site applies only its own row: a step saturates where an applied torque was clipped (PaperSite)
+            lim = P[P_LAW + LAW_TAU_MAX]
+            sat = 1.0 if ((LS[0, LS_SAT] != 0.0 and abs(tau_m) >= lim)
+                          or (LS[1, LS_SAT] != 0.0 and abs(tau_s) >= lim)) else 0.0
     else:
         tau_m, tau_s = law_step(P, LS[0], mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e, c_h, c_e, False)
         sat = LS[0, LS_SAT]
@@ -337,16 +312,19 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             LOG[at + i] = vals[i]
         if two:
             npay = PAYLOAD if applied else PAYLOAD - 1
-            at = row * (6 + 2 * npay)
+            at = row * (sites.net_width(P[P_SITE_M], P[P_SITE_S]) if arch else 6 + 2 * npay)
             period, nan = P[P_PERIOD], math.nan
             NET[at] = float(channel_law.age_steps(RB, j)) * period if have_m else nan
             NET[at + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
             NET[at + 2], NET[at + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
             NET[at + 4], NET[at + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
             rx = (rq_s, rdq_s, rf_e, rc_e, rt_s, rq_m, rdq_m, rf_h, rc_h, rt_m)
-            for i in range(2 * npay):
-                k = i if i < npay else i - npay + PAYLOAD  # the first npay of each site's payload
-                NET[at + 6 + i] = rx[k] if (have_m if i < npay else have_s) else nan
+            if arch:
+                sites.log(P, P_SITE_M, P_SITE_S, LS[0], LS[1], LS_SITE, NET, at + 6, have_m, rx[:4], have_s, rx[5:9])
+            else:
+                for i in range(2 * npay):
+                    k = i if i < npay else i - npay + PAYLOAD  # the first npay of each site's payload
+                    NET[at + 6 + i] = rx[k] if (have_m if i < npay else have_s) else nan
         S[S_ROWS] = row + 1
         S[S_OPEN] = 1.0 if decim else 0.0
     return True
