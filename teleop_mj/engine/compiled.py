@@ -8,7 +8,7 @@ every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and 
 for this step and the armature for the next. That is the Python engine's mj_step1 / sense /
 controller / mj_step2 split, step for step. The run advances in chunks
 ``mj_step(m, d, nstep=chunk)`` ending where the Python loop checks (every WARNING_CHECK steps):
-between chunks Python hands over the next block of sensor noise and of the links' packet lags
+between chunks Python hands over the next block of sensor noise and of the links' packet draws
 (teleop_mj.network.channel.Link.fill; the kernels run teleop_mj.laws.channel on the links' own
 states, so their counts are the links' statistics after the run), checks the stop flags set by the
 compiled code (range divergence, a lost contact), stop requests and MuJoCo's warnings, and updates
@@ -270,7 +270,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
         try:
             while k < n_steps:
                 end = 1 if k == 0 else min(n_steps, k + WARNING_CHECK)  # ends where the Python loop checks
-                for link in links:  # the lags of the packets this chunk sends (a block ahead at most)
+                for link in links:  # the draws of the packets this chunk sends (a block ahead at most)
                     link.fill(((end - 1) // N) // link.every)
                 if noisy:
                     need = ((end - 1) // N) // NOISE_BLOCK
