@@ -9,7 +9,8 @@ import pytest
 
 from teleop_mj.control.controller import Measurement
 from teleop_mj.engine import kernels as K
-from teleop_mj.engine.step import NOISE_BLOCK, Diverged, Sensors, check_state, in_range, log_row, next_row
+from teleop_mj.engine.step import NOISE_BLOCK, Diverged, Sensors, check_state, log_row, next_row
+from teleop_mj.laws.rig import in_range
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS
 from teleop_mj.scenario import preset
@@ -30,12 +31,16 @@ def _at(name: str, value: float):
     return st, plant, mid["tau_m"], mid["tau_s"]
 
 
+def _law_accepts(st, plant, tau_m, tau_s) -> bool:
+    return in_range(st.q_m, st.q_s, plant.s_h, plant.s_e, st.dq_m, st.dq_s, st.f_h, st.f_e, tau_m, tau_s)
+
+
 def _kernels_accept(st, plant, tau_m, tau_s) -> bool:
+    """The compiled engine's check (numba-compiled when numba is there) on the same state."""
     S = np.zeros(K.S_SIZE)
     for name, i in S_INDEX.items():
         S[i] = getattr(plant if name in ("s_h", "s_e") else st, name)
-    fn = getattr(K.in_range, "py_func", K.in_range)
-    return bool(fn(S, tau_m, tau_s))
+    return bool(K.in_range(S, tau_m, tau_s))
 
 
 CASES = [(name, bound, where) for name in RANGE for bound, where in ((0, "at"), (1, "at"), (0, "beyond"), (1, "beyond"))]
@@ -48,8 +53,8 @@ def test_one_range_check_with_the_bounds_included(name, bound, where):
     value = edge if where == "at" else float(np.nextafter(edge, -math.inf if bound == 0 else math.inf))
     state = _at(name, value)
     inside = where == "at"
-    assert in_range(*state[:1], state[1].s_h, state[1].s_e, *state[2:]) is inside
-    assert _kernels_accept(*state) is inside  # the compiled engine's copy of the same check
+    assert _law_accepts(*state) is inside
+    assert _kernels_accept(*state) is inside  # the same law, compiled into the kernels
     if inside:
         check_state(*state)
     else:
@@ -60,7 +65,7 @@ def test_one_range_check_with_the_bounds_included(name, bound, where):
 @pytest.mark.parametrize("name", sorted(RANGE))
 def test_nan_is_out_of_range_everywhere(name):
     state = _at(name, math.nan)
-    assert not in_range(state[0], state[1].s_h, state[1].s_e, *state[2:])
+    assert not _law_accepts(*state)
     assert not _kernels_accept(*state)
     with pytest.raises(Diverged, match=rf"{name} = nan is not finite"):
         check_state(*state)

@@ -34,9 +34,10 @@ from teleop_mj.control.controller import BilateralTSM, Measurement
 from teleop_mj.control.sites import AppliedSite, PaperSite
 from teleop_mj.engine import kernels as K
 from teleop_mj.engine import site_kernels
-from teleop_mj.engine.step import (NOISE_BLOCK, WARNING_CHECK, Diverged, Sensors, channel_hint, check_state,
-                                   check_warnings, next_row, run_result)
+from teleop_mj.engine.loop import Loop
+from teleop_mj.engine.step import NOISE_BLOCK, WARNING_CHECK, Diverged, check_state, next_row
 from teleop_mj.laws.operator import Path
+from teleop_mj.laws.plant import LOST_BODY, LOST_HAND
 
 # addresses of P, S, LS, LOG, NET, NOISE, RF, RB, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
 _TABLE = 25
@@ -195,8 +196,8 @@ def _params(scenario, plant, controller) -> np.ndarray:
 def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None, plant=None, reason: str = ""):
     """teleop_mj.engine.python.simulate_python on the compiled engine: the same Result, bit for bit."""
     from teleop_mj.control.registry import build
-    from teleop_mj.errors import Interrupted, check_stop, stop_requested
-    from teleop_mj.physics.plant import ContactLost, LiftPlant
+    from teleop_mj.errors import stop_requested
+    from teleop_mj.physics.plant import LiftPlant
 
     cb, jit = _callback_shielded()
     plant = plant or LiftPlant(scenario)
@@ -235,13 +236,10 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays] + [d._address], dtype=np.int64)
     assert len(table) == _TABLE and d.sensordata.size == 22
 
-    sensors = Sensors(scenario, seed)  # the Python engine's draws, handed to the kernels a block at a time
+    loop = Loop(scenario, plant, c, seed, progress=progress)  # the Python engine's noise, checks and ending
     noise = NOISE.reshape(-1, 6) if noisy else None
     drawn = 0  # noise blocks drawn so far, in the Python engine's order
-    hint = channel_hint(scenario) if two else ""
     warn = d.warning
-    tick = max(1, n_steps // 200)
-    status, message, stop_signal = "ok", "", ""
 
     def sense_final() -> None:
         """Sense the state the run stands in (the Python engine's last sense), unless a stop came first."""
@@ -256,16 +254,19 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                              f_h=S[K.S_F_H], f_e=S[K.S_F_E], contact_h=S[K.S_C_H] != 0.0,
                              contact_e=S[K.S_C_E] != 0.0)
             at = pytypes.SimpleNamespace(s_h=S[K.S_S_H], s_e=S[K.S_S_E], scenario=scenario)
-            check_state(st, at, S[K.S_TAU_M], S[K.S_TAU_S], hint)
+            check_state(st, at, S[K.S_TAU_M], S[K.S_TAU_S], loop.hint)
             raise Diverged(st.t, "state", math.nan, "left the rig's range")  # not reached: check_state raised
-        pair = "hand" if code == K.STOP_LOST_HAND else "body"
-        q, sv = S[K.S_LOST_Q], S[K.S_LOST_SV]
-        depth = sv - plant.l_m * math.sin(q) if pair == "hand" else plant.l_s * math.sin(q) - sv
-        raise ContactLost(S[K.S_T], pair, depth, S[K.S_LOST_NZ], plant.depth_holds[pair], q)
+        hand = code == K.STOP_LOST_HAND
+        raise plant.contact_lost(S[K.S_T], LOST_HAND if hand else LOST_BODY, S[K.S_LOST_Q], S[K.S_LOST_SV],
+                                 S[K.S_LOST_NZ])
 
     def sync_plant() -> None:
         plant.k = int(S[K.S_K])
         plant.t = plant.k * plant.dt
+
+    def interrupted() -> None:
+        sense_final()
+        sync_plant()
 
     k = 0
     wall0 = time.perf_counter()
@@ -273,7 +274,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     cb.ctypes(None, ctypes.c_void_p(table.ctypes.data))
     mujoco.set_mjcb_control(cb.ctypes)
     try:
-        try:
+        with loop.running(on_interrupt=interrupted):
             while k < n_steps:
                 end = 1 if k == 0 else min(n_steps, k + WARNING_CHECK)  # ends where the Python loop checks
                 for link in links:  # the draws of the packets this chunk sends (a block ahead at most)
@@ -282,7 +283,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                     need = ((end - 1) // N) // NOISE_BLOCK
                     while drawn <= need:
                         slot = drawn % K.NOISE_SLOTS
-                        noise[slot * NOISE_BLOCK:(slot + 1) * NOISE_BLOCK] = sensors.block()
+                        noise[slot * NOISE_BLOCK:(slot + 1) * NOISE_BLOCK] = loop.sensors.block()
                         drawn += 1
                 mujoco.mj_step(m, d, nstep=end - k)
                 if S[K.S_STOP] != K.STOP_NONE:
@@ -294,20 +295,10 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                         sense_final()  # the Python loop sensed this state before its checks
                         if S[K.S_STOP] != K.STOP_NONE:
                             raise_stop()
-                        check_stop()
-                        check_warnings(plant)
-                    if progress is not None and (k - 1) % tick == 0:
-                        progress((k - 1) / n_steps)
+                    loop.check(k - 1)
             sense_final()
             if S[K.S_STOP] != K.STOP_NONE:
                 raise_stop()
-        except (Diverged, ContactLost) as exc:
-            status, message = "diverged", str(exc)
-        except (KeyboardInterrupt, Interrupted) as exc:
-            sense_final()
-            status, stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")
-            sync_plant()
-            message = f"interrupted by {stop_signal} at t = {plant.t:.4f} s"
     finally:
         mujoco.set_mjcb_control(None)
         cb.ctypes(None, None)
@@ -319,15 +310,11 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     _to_plant_state(plant, S)
     if decimated and S[K.S_OPEN] != 0.0:  # the last row: close it with the state the run ended in
         rows[-1, K.LOG_WIDTH:] = next_row(plant.state)
-    if status == "ok" and progress is not None:
-        progress(1.0)
     net = None
     if two:  # the links' counts are in their states, which the kernels ran on
         net = NET[: rows_n * net_width].reshape(rows_n, net_width)
-    return run_result(rows, net, scenario=scenario, controller=c, plant=plant, wall_s=wall, seed=seed, status=status,
-                      message=message, stop_signal=stop_signal,
-                      totals=(S[K.S_TV_M], S[K.S_TV_S], S[K.S_N_SAT]) if decimated else None,
-                      engine={"name": "compiled", "reason": reason, **jit})
+    return loop.result(rows, net, wall_s=wall, engine={"name": "compiled", "reason": reason, **jit},
+                       totals=(S[K.S_TV_M], S[K.S_TV_S], S[K.S_N_SAT]))
 
 
 def _to_plant_state(plant, S) -> None:

@@ -27,6 +27,7 @@ from teleop_mj.laws import channel as channel_law
 from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import operator as operator_law
 from teleop_mj.laws import plant as plant_law
+from teleop_mj.laws import rig as rig_law
 from teleop_mj.laws import tsm as tsm_law
 
 
@@ -87,8 +88,7 @@ S_S_H, S_DS_H, S_S_E, S_DS_E, S_S_REF, S_QFRC, S_N_H, S_N_E, S_COS_PI_T = (
 S_TAU_M, S_TAU_S, S_TV_M, S_TV_S, S_N_SAT = (_S[k] for k in ("TAU_M", "TAU_S", "TV_M", "TV_S", "N_SAT"))
 S_LOST_NZ, S_LOST_Q, S_LOST_SV = (_S[k] for k in ("LOST_NZ", "LOST_Q", "LOST_SV"))
 S_APP_M, S_APP_S = _S["APP_M"], _S["APP_S"]  # the torques applied (TAU_M, TAU_S computed D = P[DELAY] steps before)
-# sim.compute_delay's ring (teleop_mj.engine.step.ComputeDelay): S is S_SIZE + RING_WIDTH D long, and
-# S[S_RING + RING_WIDTH (j % D):] holds (tau_m, tau_s) computed at step j - D until step j's replace them
+# sim.compute_delay's ring (teleop_mj.laws.rig.compute_delay): S is S_SIZE + RING_WIDTH D long
 S_RING, RING_WIDTH = S_SIZE, 2
 MODE_RUN, MODE_SENSE = 0.0, 1.0  # MODE_SENSE: only sense the state (the run's final state, before checks)
 STOP_NONE, STOP_RANGE, STOP_LOST_HAND, STOP_LOST_BODY = 0.0, 1.0, 2.0, 3.0
@@ -220,12 +220,9 @@ def law_observe(P, ls, dtau_m, dtau_s):
 # ------------------------------------------------------------------ the loop: one physics step
 @njit
 def in_range(S, tau_m, tau_s):
-    """Every signal within the rig's range (teleop_mj.physics.plant.RANGE, bounds included): what
-    teleop_mj.engine.step.check_state accepts."""
-    return (-1.5 <= S[S_Q_M] <= 1.5 and -1.5 <= S[S_Q_S] <= 1.5 and -1.0 <= S[S_S_H] <= 1.0
-            and -0.05 <= S[S_S_E] <= 2.0 and -1e3 <= S[S_DQ_M] <= 1e3 and -1e3 <= S[S_DQ_S] <= 1e3
-            and -1e6 <= S[S_F_H] <= 0.0 and 0.0 <= S[S_F_E] <= 1e6 and -1e6 <= tau_m <= 1e6
-            and -1e6 <= tau_s <= 1e6)
+    """teleop_mj.laws.rig.in_range on the state in S: what teleop_mj.engine.step.check_state accepts."""
+    return rig_law.in_range(S[S_Q_M], S[S_Q_S], S[S_S_H], S[S_S_E], S[S_DQ_M], S[S_DQ_S], S[S_F_H], S[S_F_E],
+                            tau_m, tau_s)
 
 
 @njit
@@ -245,8 +242,7 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
     if P[P_NOISY] != 0.0:
         block = int(P[P_NOISE_BLOCK])
         w = ((j // block) % NOISE_SLOTS * block + j % block) * 6
-        mq_m, mdq_m, mq_s, mdq_s = q_m + NOISE[w], dq_m + NOISE[w + 1], q_s + NOISE[w + 2], dq_s + NOISE[w + 3]
-        mf_h, mf_e = f_h + NOISE[w + 4], f_e + NOISE[w + 5]
+        mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e = rig_law.measured(q_m, dq_m, q_s, dq_s, f_h, f_e, NOISE, w)
     prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
     two = P[P_TWO] != 0.0
     arch = P[P_SITE_M] != 0.0
@@ -291,13 +287,7 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
         S[S_TV_S] += abs(tau_s - prev_s)
         S[S_N_SAT] += sat
     S[S_TAU_M], S[S_TAU_S] = tau_m, tau_s
-    D = int(P[P_DELAY])
-    if D == 0:
-        S[S_APP_M], S[S_APP_S] = tau_m, tau_s
-    else:
-        at = S_RING + RING_WIDTH * (j % D)
-        S[S_APP_M], S[S_APP_S] = S[at], S[at + 1]
-        S[at], S[at + 1] = tau_m, tau_s
+    S[S_APP_M], S[S_APP_S] = rig_law.compute_delay(S, S_RING, int(P[P_DELAY]), j, tau_m, tau_s)
     if not in_range(S, tau_m, tau_s):
         S[S_STOP] = STOP_RANGE
         return False

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
+from teleop_mj.laws.rig import compute_delay, in_range, measured
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, Result
 
@@ -43,11 +44,10 @@ class Sensors:
         if self.noisy:
             if j % NOISE_BLOCK == 0:
                 self._noise = self.block().tolist()
-            w = self._noise[j % NOISE_BLOCK]
             st, m = self.state, self.meas
             m.t, m.contact_h, m.contact_e = st.t, st.contact_h, st.contact_e
-            m.q_m, m.dq_m, m.q_s, m.dq_s = st.q_m + w[0], st.dq_m + w[1], st.q_s + w[2], st.dq_s + w[3]
-            m.f_h, m.f_e = st.f_h + w[4], st.f_e + w[5]
+            m.q_m, m.dq_m, m.q_s, m.dq_s, m.f_h, m.f_e = measured(st.q_m, st.dq_m, st.q_s, st.dq_s, st.f_h, st.f_e,
+                                                                  self._noise[j % NOISE_BLOCK], 0)
         return self.meas
 
 
@@ -69,16 +69,14 @@ class ComputeDelay:
 
     def __init__(self, steps: int):
         self.D = steps
-        self.ring = [(0.0, 0.0)] * steps  # ring[j % D]: the torques computed at step j - D, then j's
+        self.ring = [0.0] * (2 * steps)  # teleop_mj.laws.rig.compute_delay's pairs
         self.j = 0
 
     def apply(self, tau_m: float, tau_s: float) -> tuple[float, float]:
         """The torques the motors apply at this control step, given those just computed (one call a step)."""
         if not self.D:
             return tau_m, tau_s
-        at = self.j % self.D
-        out = self.ring[at]
-        self.ring[at] = (tau_m, tau_s)
+        out = compute_delay(self.ring, 0, self.D, self.j, tau_m, tau_s)
         self.j += 1
         return out
 
@@ -86,22 +84,6 @@ class ComputeDelay:
 def next_row(st: Measurement) -> tuple:
     """What closes a decimated row (teleop_mj.result.NEXT_COLUMNS): the next control step's state."""
     return (st.dq_m, st.dq_s, st.f_h, st.f_e, st.q_m, st.q_s)
-
-
-# the rig's range (RANGE), bounds included, as plain floats (the check runs every control step)
-(Q_M_LO, Q_M_HI), (Q_S_LO, Q_S_HI), (S_H_LO, S_H_HI), (S_E_LO, S_E_HI) = (RANGE[n][:2] for n in ("q_m", "q_s", "s_h", "s_e"))
-(DQ_M_LO, DQ_M_HI), (DQ_S_LO, DQ_S_HI), (F_H_LO, F_H_HI), (F_E_LO, F_E_HI) = (
-    RANGE[n][:2] for n in ("dq_m", "dq_s", "f_h", "f_e"))
-(TAU_M_LO, TAU_M_HI), (TAU_S_LO, TAU_S_HI) = RANGE["tau_m"][:2], RANGE["tau_s"][:2]
-
-
-def in_range(st: Measurement, s_h: float, s_e: float, tau_m: float, tau_s: float) -> bool:
-    """Every signal finite and within the rig's range (teleop_mj.physics.plant.RANGE, bounds included), as the
-    compiled engine's kernels.in_range. NaN fails every comparison, so it is out of range too."""
-    return (Q_M_LO <= st.q_m <= Q_M_HI and Q_S_LO <= st.q_s <= Q_S_HI and S_H_LO <= s_h <= S_H_HI
-            and S_E_LO <= s_e <= S_E_HI and DQ_M_LO <= st.dq_m <= DQ_M_HI and DQ_S_LO <= st.dq_s <= DQ_S_HI
-            and F_H_LO <= st.f_h <= F_H_HI and F_E_LO <= st.f_e <= F_E_HI
-            and TAU_M_LO <= tau_m <= TAU_M_HI and TAU_S_LO <= tau_s <= TAU_S_HI)
 
 
 def check_warnings(plant) -> None:
@@ -122,7 +104,7 @@ def check_state(st: Measurement, plant, tau_m: float, tau_s: float, channel: str
     """Raise Diverged naming the first signal that is non-finite or outside the rig's range.
 
     ``plant`` needs s_h, s_e and scenario (a LiftPlant, or the compiled engine's view of one)."""
-    if in_range(st, plant.s_h, plant.s_e, tau_m, tau_s):
+    if in_range(st.q_m, st.q_s, plant.s_h, plant.s_e, st.dq_m, st.dq_s, st.f_h, st.f_e, tau_m, tau_s):
         return
     for name, value in (("q_m", st.q_m), ("q_s", st.q_s), ("s_h", plant.s_h), ("s_e", plant.s_e),
                         ("dq_m", st.dq_m), ("dq_s", st.dq_s), ("f_h", st.f_h), ("f_e", st.f_e),

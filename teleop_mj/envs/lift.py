@@ -45,17 +45,17 @@ from __future__ import annotations
 
 import math
 import numbers
-from array import array
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from teleop_mj.control.registry import build
-from teleop_mj.engine.step import ComputeDelay, Diverged, Sensors, check_state, check_warnings, log_row
+from teleop_mj.engine.loop import Loop
 from teleop_mj.physics.plant import RANGE, LiftPlant
-from teleop_mj.result import LOG_COLUMNS, Result
+from teleop_mj.result import Result
 from teleop_mj.scenario import Scenario, load
 
 OBSERVATION = ("q_m", "dq_m", "f_h", "contact_h", "q_s", "dq_s", "f_e", "contact_e", "time", "phase")
@@ -63,6 +63,8 @@ Q_SCALE = RANGE["q_m"][1]  # rad
 DQ_SCALE = 1.0  # rad/s
 REWARD_FLOOR = 1e6
 ACTIONS = ("residual", "torque")
+# what the log row of a torque policy's step reads (teleop_mj.engine.loop.Loop): no controller's internals
+TORQUE_POLICY = SimpleNamespace(name="torque policy", u_P=0.0, u_F=0.0, d_P_hat=0.0, d_F_hat=0.0)
 
 
 class LiftEnv(gym.Env):
@@ -137,15 +139,12 @@ class LiftEnv(gym.Env):
             self.controller = build(self.base_controller, sc, l_m=p.l_m, l_s=p.l_s, dt=self.control_dt,
                                     seed=self.seed_)
             self.controller.reset()
-        self._sensors = Sensors(sc, self.seed_, p.state)  # as the engines: the noise of seed s
-        self._meas = self._sensors.meas
+        # the engines' loop (teleop_mj.engine.loop): noise of seed s, computation delay, checks, log row
+        source = TORQUE_POLICY if self.controller is None else self.controller
+        self._loop = Loop(sc, p, source, self.seed_, log_every=1 if self.record else 0, stops=False)
         self._j = 0
-        self._log = array("d")
-        self._status, self._message = "ok", ""
         self._done = False
-        self._tau = (0.0, 0.0)
-        self._delay = ComputeDelay(sc.sim.compute_delay)  # the engines' computation delay
-        self._sense()
+        self._meas = self._loop.measure(0)
         return self._observation(), {"seed": self.seed_, "t": p.t, "status": "ok"}
 
     def step(self, action):
@@ -154,51 +153,29 @@ class LiftEnv(gym.Env):
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
         if not np.isfinite(a).all():
             raise ValueError(f"action {action!r} is not finite")
-        p, c, lim = self.plant, self.controller, self.tau_max
-        st = p.state
+        p, c, lim, loop = self.plant, self.controller, self.tau_max, self._loop
         if c is not None:
             base_m, base_s = c.step(self._meas)
             want_m = base_m + float(a[0]) * self.residual_scale
             want_s = base_s + float(a[1]) * self.residual_scale
             tau_m, tau_s = min(max(want_m, -lim), lim), min(max(want_s, -lim), lim)
             saturated = 1.0 if (c.saturated or tau_m != want_m or tau_s != want_s) else 0.0
-            logged = (c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat)
         else:
             tau_m, tau_s = float(a[0]) * lim, float(a[1]) * lim
-            saturated, logged = 0.0, (0.0, 0.0, tau_m, tau_s, 0.0, 0.0)
-        a_m, a_s = self._delay.apply(tau_m, tau_s)
-        if self.record:  # the loop's row of state j (teleop_mj.result.LOG_COLUMNS)
-            self._log.extend(log_row(st, p, *logged, saturated, a_m, a_s))
-        self._tau = (tau_m, tau_s)
-        for _ in range(min(self.N, self.n_steps - p.k)):
-            p.advance(a_m, a_s)
-        self._j += 1
-        terminated = self._diverged(tau_m, tau_s)
+            saturated = 0.0
+        with loop.running():  # state j checked, then the plant advances one control period
+            loop.step(self._j, tau_m, tau_s, saturated)
+        terminated = loop.status != "ok"
         truncated = not terminated and p.k >= self.n_steps
         self._done = terminated or truncated
         if not terminated:
-            self._sense()
+            self._j += 1
+            self._meas = loop.measure(self._j)
         reward, info = self._reward(tau_m, tau_s)
-        info.update(seed=self.seed_, t=p.t, status=self._status)
-        if self._message:
-            info["message"] = self._message
+        info.update(seed=self.seed_, t=p.t, status=loop.status)
+        if loop.message:
+            info["message"] = loop.message
         return self._observation(), reward, terminated, truncated, info
-
-    def _sense(self) -> None:
-        """This control step's Measurement: the plant's sensors plus the engines' noise draw j."""
-        self._sensors.measure(self._j)
-
-    def _diverged(self, tau_m: float, tau_s: float) -> bool:
-        """The engines' checks (teleop_mj.engine.step) on the state reached: the rig's range, finiteness,
-        MuJoCo's warnings."""
-        p = self.plant
-        try:
-            check_state(p.state, p, tau_m, tau_s)
-            check_warnings(p)
-        except Diverged as exc:
-            self._status, self._message = "diverged", str(exc)
-            return True
-        return False
 
     def _reward(self, tau_m: float, tau_s: float) -> tuple[float, dict]:
         p, sc = self.plant, self.scenario
@@ -231,10 +208,9 @@ class LiftEnv(gym.Env):
         """The episode so far as a teleop_mj Result (needs record=True), e.g. for teleop_mj.metrics."""
         if not self.record:
             raise RuntimeError("result() needs LiftEnv(record=True): the environment keeps no log otherwise")
-        rows = np.frombuffer(self._log, dtype=np.float64).reshape(-1, len(LOG_COLUMNS)).copy()
-        name = self.base_controller if self.action == "residual" else "torque policy"
-        return Result.from_log(rows, scenario=self.scenario, controller=name, plant=self.plant, wall_s=0.0,
-                               steps=self.plant.k, seed=self.seed_, status=self._status, message=self._message)
+        rows, net = self._loop.rows()  # copied: the log goes on growing
+        return self._loop.result(rows.copy(), None if net is None else net.copy(), wall_s=0.0,
+                                 engine={"name": "gymnasium", "reason": "teleop_mj.envs.LiftEnv"})
 
     def render(self):
         """The rig now, (height, width, 3) uint8, through the videos' off-screen renderer and overlay."""

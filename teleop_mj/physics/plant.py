@@ -33,6 +33,7 @@ from teleop_mj.control.controller import Measurement
 from teleop_mj.laws import plant as law
 from teleop_mj.laws.operator import Hand
 from teleop_mj.laws.plant import LOST_BODY, LOST_HAND, LOST_NORMAL_Z
+from teleop_mj.laws.rig import BOUNDS
 from teleop_mj.physics import geometry
 from teleop_mj.physics.operator import desired_path
 
@@ -42,19 +43,21 @@ JOINTS = ("master_hinge", "hand_slide", "slave_hinge", "body_slide")
 # sensors of assets/lift_robot.xml, in their order in sensordata (checked at load)
 SENSORS = ("q_m", "dq_m", "q_s", "dq_s", "s_h", "ds_h", "s_e", "ds_e", "gap_h", "fromto_h", "gap_e", "fromto_e")
 SENSOR_DIMS = (1, 1, 1, 1, 1, 1, 1, 1, 1, 6, 1, 6)
-# the rig's range: (low, high, unit, what leaving it means); a state outside it has diverged
-RANGE = {
-    "q_m": (-1.5, 1.5, "rad", "the master lever ran away (unstable control or gains)"),
-    "q_s": (-1.5, 1.5, "rad", "the slave lever ran away (unstable control or gains)"),
-    "s_h": (-1.0, 1.0, "m", "the operator's hand ran away (operator parameters)"),
-    "s_e": (-0.05, 2.0, "m", "the body left its guide rail (a huge slave force, or it fell through the floor)"),
-    "dq_m": (-1e3, 1e3, "rad/s", "the master lever spins (unstable control, or dt too coarse)"),
-    "dq_s": (-1e3, 1e3, "rad/s", "the slave lever spins (unstable control, or dt too coarse)"),
-    "f_h": (-1e6, 0.0, "N", "the hand contact force blew up (dt too coarse for K_h?)"),
-    "f_e": (0.0, 1e6, "N", "the body contact force blew up (dt too coarse for K_e?)"),
-    "tau_m": (-1e6, 1e6, "N m", "the master torque is not a number"),
-    "tau_s": (-1e6, 1e6, "N m", "the slave torque is not a number"),
+# the rig's range: (low, high, unit, what leaving it means); a state outside it has diverged (the bounds and
+# the check are teleop_mj.laws.rig's)
+_MEANING = {
+    "q_m": ("rad", "the master lever ran away (unstable control or gains)"),
+    "q_s": ("rad", "the slave lever ran away (unstable control or gains)"),
+    "s_h": ("m", "the operator's hand ran away (operator parameters)"),
+    "s_e": ("m", "the body left its guide rail (a huge slave force, or it fell through the floor)"),
+    "dq_m": ("rad/s", "the master lever spins (unstable control, or dt too coarse)"),
+    "dq_s": ("rad/s", "the slave lever spins (unstable control, or dt too coarse)"),
+    "f_h": ("N", "the hand contact force blew up (dt too coarse for K_h?)"),
+    "f_e": ("N", "the body contact force blew up (dt too coarse for K_e?)"),
+    "tau_m": ("N m", "the master torque is not a number"),
+    "tau_s": ("N m", "the slave torque is not a number"),
 }
+RANGE = {name: (*bounds, *_MEANING[name]) for name, bounds in BOUNDS.items()}
 # both contact pairs face +z in the rest pose (pad top face, underside plate): the normal to use
 # while the signed distance is exactly 0 and the nearest points coincide
 _REST_NORMAL = (0.0, 0.0, 1.0)
@@ -222,11 +225,16 @@ class LiftPlant:
         lost, q_m, _, q_s, _, s_h, _, s_e = out[:8]
         self.normal_h, self.normal_e = out[13], out[14]
         if lost == LOST_HAND:
-            raise ContactLost(self.t, "hand", s_h - self.l_m * math.sin(q_m), self.normal_h[2],
-                              self.depth_holds["hand"], q_m)
+            raise self.contact_lost(self.t, LOST_HAND, q_m, s_h, self.normal_h[2])
         assert lost == LOST_BODY
-        raise ContactLost(self.t, "body", self.l_s * math.sin(q_s) - s_e, self.normal_e[2],
-                          self.depth_holds["body"], q_s)
+        raise self.contact_lost(self.t, LOST_BODY, q_s, s_e, self.normal_e[2])
+
+    def contact_lost(self, t: float, lost: int, q: float, s: float, normal_z: float) -> ContactLost:
+        """The ContactLost of pair ``lost`` (LOST_HAND or LOST_BODY) at t, its lever at q and its slide at s
+        (s_h or s_e), with the tip's true penetration into its block (the compiled engine's too)."""
+        if lost == LOST_HAND:
+            return ContactLost(t, "hand", s - self.l_m * math.sin(q), normal_z, self.depth_holds["hand"], q)
+        return ContactLost(t, "body", self.l_s * math.sin(q) - s, normal_z, self.depth_holds["body"], q)
 
     def advance(self, tau_m: float, tau_s: float) -> None:
         """Apply the motor torques and the forces of ``sense``; integrate to the next state; sense it."""
