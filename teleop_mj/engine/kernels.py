@@ -3,7 +3,7 @@
 The functions here are decorated with ``njit`` (numba, ``cache=True``, keyed on the laws' sources by
 teleop_mj.engine.jitcache): the compiled engine (teleop_mj.engine.compiled) calls them inside MuJoCo's
 control callback. They hold no equation of their own: each step calls the same functions of
-teleop_mj.laws (plant, operator, observer, tsm, torque_map) that the Python engine's classes call, and
+teleop_mj.laws (plant, operator, observer, tsm, torque_map, rig) that the Python engine calls, and
 only moves the state between those functions and the arrays below; the classic architectures' sites
 and their TDPA ports are teleop_mj.engine.site_kernels, called from the two-site path of ``control``.
 tests/test_engine.py (test_engine_arch.py) holds ``control_step`` equal to the Python engine bit for bit

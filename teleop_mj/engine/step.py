@@ -1,11 +1,9 @@
-"""What every stepping loop shares (the Python engine, the compiled engine's Python side, the Gymnasium
-environment): the sensor noise and the Measurement it makes, the log row, the rig's range check and its
-messages, MuJoCo's warnings.
+"""The pieces of every stepping loop (teleop_mj.engine.loop.Loop runs them: the Python engine, the compiled
+engine's Python side, the Gymnasium environment): the sensor noise and the Measurement it makes, the
+computation delay, the log row, the rig's range check and its messages, MuJoCo's warnings, the Result.
 
-One control step of each loop: ``Sensors.measure(j)`` (state k plus noise draw j), the controller,
-``ComputeDelay.apply`` (the torques the motors apply), ``log_row``, ``in_range`` / ``check_state``; every WARNING_CHECK physics steps ``check_warnings``.
-The compiled engine runs the same step in its kernels (teleop_mj.engine.kernels) and uses these
-for what it does in Python: the noise blocks it hands over, the messages of a stop, the last row.
+The laws among them (the noise added to a reading, the delay's ring, the range) are teleop_mj.laws.rig's,
+which the compiled kernels (teleop_mj.engine.kernels) call too.
 """
 
 from __future__ import annotations

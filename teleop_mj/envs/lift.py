@@ -32,9 +32,17 @@ e_F = f_h + beta f_e [N], as teleop_mj.result) and the torques applied:
 each a named entry of ``info`` and each bounded below by -REWARD_FLOOR (a diverged state stays a
 finite reward). Defaults: w_P = w_F = 1, e_P_scale = 1 mm, e_F_scale = 1 N, w_ctrl = 0.01.
 
-Episodes end by termination when the state leaves the rig's range or MuJoCo warns (the checks of
-teleop_mj.engine.python; ``info["status"] = "diverged"`` and ``info["message"]`` says why), and by
-truncation at sim.duration (the end of the operator's path in the presets).
+Each step runs the engines' own control step (teleop_mj.engine.loop.Loop.step): the torques, the
+computation delay, the range check of the state the observation showed, the log row, the physics
+steps. Episodes end by termination when that state (with this step's torques) is outside the rig's
+range, when a contact pair is lost or MuJoCo warns (``info["status"] = "diverged"``, and
+``info["message"]`` says why), and by truncation at sim.duration (the end of the operator's path in
+the presets). As in the engines, the state is checked *before* the plant advances: the step that
+terminates leaves the plant where it was (its observation is the state that failed, and the reward
+is computed from it), so an episode ends on the control step at which a run of the engines stops,
+and with zero residual its record is the engines' partial run row for row. (The environment used to
+check the state it reached after advancing: the same diverged state then ended the episode one step
+sooner, at the step that reached it.)
 
 ``reset(seed=s)`` makes the episode the loop's run with seed s (sensor noise, channel draws);
 ``reset()`` without a seed draws the episode's seed from the environment's generator, so a
