@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
-from teleop_mj.laws.rig import compute_delay, in_range, measured
+from teleop_mj.laws.rig import BOUNDS, compute_delay, in_range, measured
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, Result
 
@@ -98,17 +98,20 @@ class Diverged(Exception):
         self.t, self.signal, self.value = t, signal, value
 
 
+# a state inside the range (each signal mid-way between its bounds), in in_range's order
+_MID = tuple((lo + hi) / 2 for lo, hi in BOUNDS.values())
+
+
 def check_state(st: Measurement, plant, tau_m: float, tau_s: float, channel: str = "") -> None:
     """Raise Diverged naming the first signal that is non-finite or outside the rig's range.
 
     ``plant`` needs s_h, s_e and scenario (a LiftPlant, or the compiled engine's view of one)."""
-    if in_range(st.q_m, st.q_s, plant.s_h, plant.s_e, st.dq_m, st.dq_s, st.f_h, st.f_e, tau_m, tau_s):
+    signals = (st.q_m, st.q_s, plant.s_h, plant.s_e, st.dq_m, st.dq_s, st.f_h, st.f_e, tau_m, tau_s)
+    if in_range(*signals):
         return
-    for name, value in (("q_m", st.q_m), ("q_s", st.q_s), ("s_h", plant.s_h), ("s_e", plant.s_e),
-                        ("dq_m", st.dq_m), ("dq_s", st.dq_s), ("f_h", st.f_h), ("f_e", st.f_e),
-                        ("tau_m", tau_m), ("tau_s", tau_s)):
-        lo, hi, unit, cause = RANGE[name]
-        if not lo <= value <= hi:
+    for i, (name, value) in enumerate(zip(BOUNDS, signals)):  # the first signal the law refuses on its own
+        if not in_range(*_MID[:i], value, *_MID[i + 1:]):
+            lo, hi, unit, cause = RANGE[name]
             if value != value or value in (float("inf"), float("-inf")):
                 cause = ("is not finite: a numerical blow-up; the step is likely too coarse for the contact"
                          " stiffness (try a smaller --dt) or the gains are unstable")
