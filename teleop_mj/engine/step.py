@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
+from teleop_mj.laws.operator import path_end
 from teleop_mj.laws.rig import BOUNDS, compute_delay, in_range, measured
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, Result
@@ -124,7 +125,7 @@ def operator_hint(op, st: Measurement) -> str:
     """What the operator had to do with a runaway: its path had ended, or its hand is off the master.
     A hand in contact during the path is not blamed (a lost body contact is ContactLost's message)."""
     why = "nothing holds the levers, whose b = b_q q terms are a negative stiffness, so they drift away"
-    end = 2 * op.t_turn * op.cycles
+    end = path_end(op)
     if st.t >= end:
         return (f"; the operator's path ended at t = {end:g} s: its hand no longer holds the master (it is"
                 f" {'pressed down by' if st.contact_h else 'off'} it), and {why} (give the operator more"

@@ -14,6 +14,12 @@ Path = namedtuple("Path", ("s_ref_amp", "t_turn", "cycles"))
 
 
 @jitable
+def path_end(path):
+    """When the paper's path ends [s]: ``cycles`` cycles of 2 t_turn (up, then down); then s_h^r = 0."""
+    return 2 * path.t_turn * path.cycles
+
+
+@jitable
 def base_path(path, t):
     """(s_h^r, ds_h^r, dds_h^r) of the paper: A (1 - e^-t) before t_turn, A (1 - e^(t - 2 t_turn))
     until 2 t_turn, repeated ``cycles`` times, then 0.
@@ -21,7 +27,7 @@ def base_path(path, t):
     Continuous everywhere; its slope flips sign at each turn (the blip in the errors at t = 5 s).
     """
     A, T, cycles = path.s_ref_amp, path.t_turn, path.cycles
-    if cycles > 1 and t < 2 * T * cycles:
+    if cycles > 1 and t < path_end(path):
         t = math.fmod(t, 2 * T)
     if t < T:
         e = A * math.exp(-t)
