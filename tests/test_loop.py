@@ -14,6 +14,7 @@ from teleop_mj.control.registry import build
 from teleop_mj.engine import simulate
 from teleop_mj.engine.step import NOISE_BLOCK
 from teleop_mj.laws import rig
+from teleop_mj.physics import geometry as G
 from teleop_mj.physics.geometry import L_M, L_S
 from teleop_mj.physics.plant import RANGE, LiftPlant
 from teleop_mj.result import SIGNALS
@@ -148,3 +149,35 @@ def test_an_episode_ends_at_the_control_step_where_the_engines_stop(diverged):
     assert plant.state.f_e == ref_plant.state.f_e > SPEC["f_e"][1]  # it stands in the state that failed
     for name in SIGNALS:
         np.testing.assert_array_equal(r[name], ref[name], err_msg=name)
+
+
+def test_a_lost_contact_ends_an_episode_as_it_stops_the_engines():
+    """The planted thin plate of tests/test_contact_depth.py: the environment terminates (it used to raise
+    ContactLost out of step) with the engines' message, at the same step."""
+    gymnasium = pytest.importorskip("gymnasium")
+    import teleop_mj.envs  # noqa: F401  registers the environment
+
+    sc = preset("lift").replace({"body.M_e": 150.0, "operator.s_ref_amp": 0.3, "teleop.tau_max": 880.0,
+                                 "sim.duration": 2.0})
+
+    def thin_plate(plant):
+        g = plant.model.geom("body_underside")
+        g.size[2], g.pos[2] = 0.005, 0.335
+        plant.depth_holds["body"] = G.depth_holds(tuple(g.size))
+        plant.reset()
+
+    plant = LiftPlant(sc)
+    thin_plate(plant)
+    ref = simulate(sc, "endob", seed=0, plant=plant)
+    env = gymnasium.make("teleop_mj/Lift-v0", scenario=sc, record=True).unwrapped
+    thin_plate(env.plant)
+    env.reset(seed=0)
+    n = 0
+    while True:
+        n += 1
+        _, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        if terminated or truncated:
+            break
+    assert ref.status == "diverged" and "the body contact was lost" in ref.message
+    assert terminated and info["status"] == "diverged" and info["message"] == ref.message
+    assert math.isfinite(reward) and env.plant.k == ref.steps and len(env.result().t) == len(ref.t)
