@@ -24,34 +24,61 @@ mode limiting the step, and s_e = 0 exactly at rest. MuJoCo's floor differs: a s
 (solref time constant body.floor_timeconst) that the body sinks ~5 um into at rest, rises out of as
 the slave unloads it, and sinks ~0.7 mm into at the touch-down impact; the runs differ most there.
 
-``simulate_reference`` runs it with the loop of teleop_mj.engine.python: the controller (make_controller, the
-same objects as on the MuJoCo plant) reads a Measurement of state k every ``sim.steps_per_control``
-steps and its torques are held until the next control step; each physics step dt is one RK4 step
-(touch-down: two partial steps). The result is a teleop_mj.result.Result with the same signals.
+``simulate_reference`` runs it in the engines' loop (teleop_mj.engine.loop.Loop): the controller
+(make_controller, the same objects as on the MuJoCo plant) reads a Measurement of state k every
+``sim.steps_per_control`` steps and its torques are held until the next control step; each physics
+step dt is one RK4 step (touch-down: two partial steps). The result is a teleop_mj.result.Result
+with the same signals.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from array import array
+from types import SimpleNamespace
 
 import numpy as np
 
 from teleop_mj.control.controller import Controller, Measurement, make_controller
-from teleop_mj.engine.step import ComputeDelay
+from teleop_mj.engine.loop import Loop
 from teleop_mj.physics.operator import desired_path  # the operator's input, not plant physics
-from teleop_mj.result import LOG_COLUMNS, Result
+from teleop_mj.result import Result
 
 L_M = L_S = 0.5  # m, distances from the shafts to the contact points (Sect. 4.1)
 
 
 class Rig:
-    """What Result.from_log asks of a plant: lever lengths, the rest offset of s_e, warnings."""
+    """The reference model as the plant of teleop_mj.engine.loop.Loop (what the loop and Result.from_log ask
+    of a plant): state k sensed as a Measurement, s_h, s_e, ds_e, s_h_ref, ``advance``; no MuJoCo warnings."""
 
     l_m = L_M
     l_s = L_S
     s_e0 = 0.0
+    data = SimpleNamespace(warning=SimpleNamespace(number=np.zeros(1, dtype=int)))  # check_warnings: none
+
+    def __init__(self, scenario):
+        self.scenario, self.model = scenario, ReferenceModel(scenario)
+        self.dt = scenario.sim.dt
+        self.k, self.t = 0, 0.0
+        self.x = (0.0,) * 8  # Sect. 4.1: everything at 0, at rest; both contacts just touching, body on the floor
+        self.state = Measurement()
+        self.sense()
+
+    def sense(self) -> None:
+        """State k into ``state`` (eqs. (2)-(3) for the forces) and the plant's other signals."""
+        q_m, dq_m, s_h, ds_h, q_s, dq_s, s_e, ds_e = self.x
+        st = self.state
+        st.f_h, st.f_e, st.contact_h, st.contact_e = self.model.contact(self.x)
+        st.t, st.q_m, st.dq_m, st.q_s, st.dq_s = self.t, q_m, dq_m, q_s, dq_s
+        self.s_h, self.s_e, self.ds_e = s_h, s_e, ds_e
+        self.s_h_ref = desired_path(self.scenario.operator, self.t)[0]
+
+    def advance(self, tau_m: float, tau_s: float) -> None:
+        """One physics step dt with the torques held (one RK4 step; a touch-down: two partial steps)."""
+        self.x = self.model.step(self.t, self.x, self.dt, tau_m, tau_s)
+        self.k += 1
+        self.t = self.k * self.dt
+        self.sense()
 
     @staticmethod
     def warnings() -> dict[str, int]:
@@ -132,48 +159,20 @@ class ReferenceModel:
 def simulate_reference(scenario, controller: Controller | str = "endob", *, seed: int = 0) -> Result:
     """Run ``scenario`` on the reference model with ``controller`` (an object or a method name).
 
-    Same loop, sampling, sensor noise (same rng draws) and log layout as teleop_mj.engine.simulate.
+    The engines' loop (teleop_mj.engine.loop.Loop: sampling, sensor noise of the seed, computation delay,
+    range check, log layout), every control step logged; only the plant differs.
     ``scenario.plant.kinematics`` is ignored: the reference always has the paper's s = l q.
     """
     sim = scenario.sim
-    dt, N = sim.dt, sim.steps_per_control
-    n_steps = int(round(sim.duration / dt))
     if isinstance(controller, str):
-        controller = make_controller(controller, scenario, l_m=L_M, l_s=L_S, dt=N * dt)
+        controller = make_controller(controller, scenario, l_m=L_M, l_s=L_S, dt=sim.steps_per_control * sim.dt)
     controller.reset()
-    model = ReferenceModel(scenario)
-    rng = np.random.default_rng(seed)
-    sn = scenario.sensors
-    noisy = sn.q_noise > 0 or sn.dq_noise > 0 or sn.f_noise > 0
-    if noisy:  # the draws of teleop_mj.engine.python, in the same order
-        n_ctrl = (n_steps + N - 1) // N
-        noise = (rng.standard_normal((n_ctrl, 6)) * [sn.q_noise, sn.dq_noise, sn.q_noise, sn.dq_noise,
-                                                     sn.f_noise, sn.f_noise]).tolist()
-    else:
-        noise = None
-
-    x = (0.0,) * 8  # Sect. 4.1: everything at 0, at rest; both contacts just touching, body on the floor
-    meas = Measurement()
-    log = array("d")
-    c = controller
-    tau_m = tau_s = a_m = a_s = 0.0  # computed, applied (sim.compute_delay, as the engines)
-    apply = ComputeDelay(sim.compute_delay).apply
+    loop = Loop(scenario, Rig(scenario), controller, seed, log_every=1)
+    measure, control, step = loop.measure, controller.step, loop.step
     wall0 = time.perf_counter()
-    for k in range(n_steps):
-        t = k * dt
-        if k % N == 0:
-            q_m, dq_m, s_h, ds_h, q_s, dq_s, s_e, ds_e = x
-            f_h, f_e, contact_h, contact_e = model.contact(x)
-            w = noise[k // N] if noise is not None else (0.0,) * 6
-            meas.t, meas.contact_h, meas.contact_e = t, contact_h, contact_e
-            meas.q_m, meas.dq_m, meas.q_s, meas.dq_s = q_m + w[0], dq_m + w[1], q_s + w[2], dq_s + w[3]
-            meas.f_h, meas.f_e = f_h + w[4], f_e + w[5]
-            tau_m, tau_s = c.step(meas)
-            a_m, a_s = apply(tau_m, tau_s)
-            log.extend((t, s_h, desired_path(scenario.operator, t)[0], q_m, dq_m, q_s, dq_s, s_e, ds_e, f_h, f_e,
-                        c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, contact_h, contact_e, c.saturated, a_m, a_s))
-        x = model.step(t, x, dt, a_m, a_s)
+    with loop.running():
+        for j in range(loop.n_control):
+            tau_m, tau_s = control(measure(j))
+            step(j, tau_m, tau_s, controller.saturated)
     wall = time.perf_counter() - wall0
-    rows = np.frombuffer(log, dtype=np.float64).reshape(-1, len(LOG_COLUMNS))
-    return Result.from_log(rows, scenario=scenario, controller=c.name, plant=Rig(), wall_s=wall, steps=n_steps,
-                           seed=seed)
+    return loop.result(*loop.rows(), wall_s=wall, engine={"name": "reference", "reason": "the ODE reference"})

@@ -11,7 +11,9 @@ Rules for a law here, so that both engines give the same bits: no numpy objects 
 and ``x**p`` only (numba calls the same libm); keep each expression's operation order when editing
 (numba neither contracts a*b+c into fma nor reassociates without fastmath, which is not used).
 The slow, obvious references (teleop_mj.control.nominal.NominalModel, teleop_mj.engine.reference)
-deliberately do not call this package: they are what the tests check it against.
+deliberately do not call the physical and control laws here: they are what the tests check them
+against. (The reference runs in the engines' loop, teleop_mj.engine.loop, and so shares laws.rig:
+the sensor noise, the computation delay and the range check, which are the loop's, not the plant's.)
 """
 
 from __future__ import annotations
