@@ -14,7 +14,6 @@ from teleop_mj.control.registry import build
 from teleop_mj.engine import simulate
 from teleop_mj.engine.step import NOISE_BLOCK
 from teleop_mj.laws import rig
-from teleop_mj.physics import geometry as G
 from teleop_mj.physics.geometry import L_M, L_S
 from teleop_mj.physics.plant import RANGE, LiftPlant
 from teleop_mj.result import SIGNALS
@@ -151,7 +150,7 @@ def test_an_episode_ends_at_the_control_step_where_the_engines_stop(diverged):
         np.testing.assert_array_equal(r[name], ref[name], err_msg=name)
 
 
-def test_a_lost_contact_ends_an_episode_as_it_stops_the_engines():
+def test_a_lost_contact_ends_an_episode_as_it_stops_the_engines(thin_plate):
     """The planted thin plate of tests/test_contact_depth.py: the environment terminates (it used to raise
     ContactLost out of step) with the engines' message, at the same step."""
     gymnasium = pytest.importorskip("gymnasium")
@@ -159,12 +158,6 @@ def test_a_lost_contact_ends_an_episode_as_it_stops_the_engines():
 
     sc = preset("lift").replace({"body.M_e": 150.0, "operator.s_ref_amp": 0.3, "teleop.tau_max": 880.0,
                                  "sim.duration": 2.0})
-
-    def thin_plate(plant):
-        g = plant.model.geom("body_underside")
-        g.size[2], g.pos[2] = 0.005, 0.335
-        plant.depth_holds["body"] = G.depth_holds(tuple(g.size))
-        plant.reset()
 
     plant = LiftPlant(sc)
     thin_plate(plant)
