@@ -46,6 +46,7 @@ class Loop:
         self.n_control = -(-self.n_steps // self.N)  # control steps (the last may hold for fewer physics steps)
         self.L = sim.log_every if log_every is None else log_every
         self.sensors = Sensors(scenario, seed, plant.state)
+        self.noisy, self.meas = self.sensors.noisy, self.sensors.meas  # without noise: the plant's state itself
         self.delay = ComputeDelay(sim.compute_delay)
         self.net_columns = tuple(getattr(controller, "NETWORK_COLUMNS", ()))
         self.hint = channel_hint(scenario) if self.net_columns else ""
@@ -63,7 +64,7 @@ class Loop:
         decimated log opened at the previous control step."""
         if self.decimated and len(self.log) % self.width:
             self.log.extend(next_row(self.plant.state))
-        return self.sensors.measure(j)
+        return self.sensors.measure(j) if self.noisy else self.meas
 
     def step(self, j: int, tau_m: float, tau_s: float, saturated: float) -> None:
         """Control step j with the torques computed from measure(j): the computation delay (sim.compute_delay),
@@ -84,7 +85,8 @@ class Loop:
             if self.net_columns:
                 self.net_log.extend(c.network_row())
         k = p.k
-        for k in range(k, min(k + self.N, self.n_steps)):
+        end = k + self.N
+        for k in range(k, end if end < self.n_steps else self.n_steps):
             p.advance(a_m, a_s)
             if k % WARNING_CHECK == 0:
                 self.check(k)
