@@ -1,7 +1,8 @@
 """The one stepping loop: the Python engine, the compiled engine's Python side and the Gymnasium environment
 all step a run through a ``Loop``.
 
-Control step j (the Python engine and the environment; the compiled kernels run the same sequence)::
+Control step j (``Loop.run`` for the Python engine and the ODE reference, the environment's ``step``; the
+compiled kernels run the same sequence)::
 
     meas = loop.measure(j)                  # state j plus the seed's noise draw j
     tau_m, tau_s = controller.step(meas)    # (the environment: plus its action)
@@ -17,6 +18,7 @@ noise blocks from ``sensors``, and ends through ``running`` and ``result`` like 
 from __future__ import annotations
 
 import contextlib
+import time
 from array import array
 
 import numpy as np
@@ -90,6 +92,18 @@ class Loop:
             p.advance(a_m, a_s)
             if k % WARNING_CHECK == 0:
                 self.check(k)
+
+    def run(self) -> float:
+        """The whole run, control step after control step, the controller reading each Measurement (the Python
+        engine, the ODE reference): its wall time [s]; how it ended is in status and message."""
+        c = self.controller
+        measure, control, step = self.measure, c.step, self.step
+        wall0 = time.perf_counter()
+        with self.running():
+            for j in range(self.n_control):
+                tau_m, tau_s = control(measure(j))
+                step(j, tau_m, tau_s, c.saturated)
+        return time.perf_counter() - wall0
 
     def check(self, k: int) -> None:
         """After physics step k (every WARNING_CHECK): a stop request (Interrupted), MuJoCo's warnings

@@ -17,7 +17,6 @@ simulated time.
 
 from __future__ import annotations
 
-import time
 from typing import Callable
 
 from teleop_mj.control.controller import LOGGED, Controller
@@ -43,11 +42,5 @@ def simulate_python(scenario, controller: Controller | str, *, seed: int = 0,
                         " (see teleop_mj.control.controller.Controller)")
     controller.reset()
     loop = Loop(scenario, plant, controller, seed, progress=progress)
-    measure, control, step = loop.measure, controller.step, loop.step
-    wall0 = time.perf_counter()
-    with loop.running():
-        for j in range(loop.n_control):
-            tau_m, tau_s = control(measure(j))
-            step(j, tau_m, tau_s, controller.saturated)
-    wall = time.perf_counter() - wall0
+    wall = loop.run()
     return loop.result(*loop.rows(), wall_s=wall, engine={"name": "python", "reason": reason})

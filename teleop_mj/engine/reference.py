@@ -34,7 +34,6 @@ with the same signals.
 from __future__ import annotations
 
 import math
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -168,11 +167,5 @@ def simulate_reference(scenario, controller: Controller | str = "endob", *, seed
         controller = make_controller(controller, scenario, l_m=L_M, l_s=L_S, dt=sim.steps_per_control * sim.dt)
     controller.reset()
     loop = Loop(scenario, Rig(scenario), controller, seed, log_every=1)
-    measure, control, step = loop.measure, controller.step, loop.step
-    wall0 = time.perf_counter()
-    with loop.running():
-        for j in range(loop.n_control):
-            tau_m, tau_s = control(measure(j))
-            step(j, tau_m, tau_s, controller.saturated)
-    wall = time.perf_counter() - wall0
+    wall = loop.run()
     return loop.result(*loop.rows(), wall_s=wall, engine={"name": "reference", "reason": "the ODE reference"})
