@@ -237,6 +237,9 @@ class TSM(Validated):
     eta_2: float = param(50.0, "-", "force TSM gain eta_2", ">0")
     rho_2: float = param(0.5, "-", "force TSM exponent rho_2", "(0,1)")
     K_F: float = param(20.0, "1/s", "force linear gain K_F", ">0")
+    T_eF: float = param(0.0, "s", "time constant of a first-order low-pass on e_F in the force loop's feedback"
+                        " terms (eta_2, K_F of eq. 28; the observer still sees e_F), restarted at e_F at contact"
+                        " onset; 0: off, the paper's law", ">=0")
 
     def _check(self) -> None:
         p, q = self.gamma_p, self.gamma_q

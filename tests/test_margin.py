@@ -37,7 +37,7 @@ def test_a_pass_above_a_failing_delay_does_not_make_a_margin():
     assert found["largest"] == 6 and found["smallest_failing"] == 7
     assert found["monotone"] is False and found["largest_seen"] == 60
     row = {"rtt_margin_s": 1.2e-3, "rtt_first_fail_s": 1.4e-3, "monotone": False, "rtt_largest_passing_s": 12e-3}
-    assert margin._cell(row) == "1.2 ms (passes again at 12 ms)"
+    assert margin.cell(row) == "1.2 ms (passes again at 12 ms)"
 
 
 def test_the_probe_has_equal_delays_of_whole_control_steps():

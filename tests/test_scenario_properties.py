@@ -72,7 +72,7 @@ ORACLE = {
     "tsm.gamma_p": ("int", lambda v: v == 5), "tsm.gamma_q": ("int", lambda v: v == 3),
     "tsm.c_1": ("float", POS), "tsm.eta_1": ("float", POS), "tsm.rho_1": ("float", lambda v: 0 < v < 1),
     "tsm.K_P": ("float", POS), "tsm.eta_2": ("float", POS), "tsm.rho_2": ("float", lambda v: 0 < v < 1),
-    "tsm.K_F": ("float", POS),
+    "tsm.K_F": ("float", POS), "tsm.T_eF": ("float", NONNEG),
     "observer.r": ("int", lambda v: 1 <= v <= 8 and O_FAST * DT <= min(1.0, 2.0 / v)),
     "observer.o_P": ("float", lambda v: v > 0 and v * DT <= 2 / R),
     "observer.o_F": ("float", lambda v: v > 0 and v * DT <= 2 / R),

@@ -166,7 +166,6 @@ def margin_row(job) -> dict:
 def add_parser(subparsers):
     from teleop_mj.control.registry import CONTROLLERS
 
-    c = Criteria()
     p = subparsers.add_parser("margin", help="delay margin: the largest round-trip delay at which each controller"
                               " still lifts the body within the error limits (bisection)")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="A,B,...",
@@ -174,6 +173,13 @@ def add_parser(subparsers):
     p.add_argument("--tdpa", default="off,on", metavar="off,on", help="passivity.tdpa values (default off,on)")
     p.add_argument("--compute-delay", default="0,1", metavar="D1,D2,...",
                    help="sim.compute_delay values [control steps] (default 0,1)")
+    probe_options(p)
+    return p
+
+
+def probe_options(p) -> None:
+    """The options of a margin search's probes (shared with `teleop-mj tradeoff`)."""
+    c = Criteria()
     p.add_argument("--scenario", default="lift", metavar="NAME|FILE", help="preset or .toml file (default lift)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     p.add_argument("--duration", type=float, default=DURATION, help=f"s per probe run (default {DURATION:g})")
@@ -185,12 +191,11 @@ def add_parser(subparsers):
                    help=f"RMS e_F allowed in the lifted window [N] (default {c.e_F_max:g})")
     p.add_argument("--workers", type=int, default=1, help="worker processes, one table row each (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the runs")
-    p.add_argument("--out", type=Path, metavar="DIR", help="a new output folder (default runs/margin-<time>/)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="a new output folder (default runs/<command>-<time>/)")
     p.add_argument("--quiet", action="store_true", help="no progress lines, no table")
-    return p
 
 
-def _choices(flag: str, text: str, parse, what: str) -> list:
+def choices(flag: str, text: str, parse, what: str) -> list:
     try:
         values = [parse(v.strip()) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -198,6 +203,18 @@ def _choices(flag: str, text: str, parse, what: str) -> list:
     if not values or len(set(values)) != len(values):
         raise ValueError(f"{flag} {text!r}: give {what}, comma-separated, each once")
     return values
+
+
+def check_numbers(args) -> None:
+    """The numeric options shared with `teleop-mj tradeoff` (teleop_mj.analysis.tradeoff)."""
+    for flag, v in (("--duration", args.duration), ("--max-rtt", args.max_rtt), ("--lift-min", args.lift_min),
+                    ("--e-p-tip-max", args.e_p_tip_max), ("--e-f-max", args.e_f_max)):
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(f"{flag} {v!r}: must be a finite number > 0")
+    if args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: must be >= 1")
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed}: must be a whole number >= 0")
 
 
 def _tdpa(v: str) -> bool:
@@ -219,17 +236,10 @@ def _jobs(args):
     from teleop_mj import scenario as scenario_mod
 
     sc = scenario_mod.load(args.scenario).replace(scenario_mod.parse_set(args.set), from_text=True)
-    names = _choices("--controllers", args.controllers, str, "controller names (see `teleop-mj controllers`)")
-    tdpas = _choices("--tdpa", args.tdpa, _tdpa, "off and/or on")
-    delays = _choices("--compute-delay", args.compute_delay, _steps, "whole numbers of control steps >= 0")
-    for flag, v in (("--duration", args.duration), ("--max-rtt", args.max_rtt), ("--lift-min", args.lift_min),
-                    ("--e-p-tip-max", args.e_p_tip_max), ("--e-f-max", args.e_f_max)):
-        if not (v > 0 and math.isfinite(v)):
-            raise ValueError(f"{flag} {v!r}: must be a finite number > 0")
-    if args.workers < 1:
-        raise ValueError(f"--workers {args.workers}: must be >= 1")
-    if args.seed < 0:
-        raise ValueError(f"--seed {args.seed}: must be a whole number >= 0")
+    names = choices("--controllers", args.controllers, str, "controller names (see `teleop-mj controllers`)")
+    tdpas = choices("--tdpa", args.tdpa, _tdpa, "off and/or on")
+    delays = choices("--compute-delay", args.compute_delay, _steps, "whole numbers of control steps >= 0")
+    check_numbers(args)
     T = sc.sim.dt * sc.sim.steps_per_control
     max_steps = int(math.floor(args.max_rtt / (2 * T) + 1e-9))
     crit = asdict(Criteria(args.lift_min, args.e_p_tip_max, args.e_f_max))
@@ -250,34 +260,27 @@ def _jobs(args):
     return sc, jobs, na, crit, max_steps
 
 
-def run(args, argv) -> int:
+def out_folder(args, command: str) -> Path:
+    """--out, or runs/<command>-<time>/; refused (OutputError, exit 2) when it exists and is not empty."""
     from datetime import datetime
 
+    from teleop_mj.outputs.folders import check_out
+
+    out = args.out or Path("runs") / f"{command}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    check_out(out, force=False)
+    return out
+
+
+def run(args, argv) -> int:
     from teleop_mj import runner
-    from teleop_mj.outputs.folders import Staging, check_out, write_json
+    from teleop_mj.outputs.folders import Staging, write_json
 
     sc, jobs, na, crit, max_steps = _jobs(args)
-    out = args.out or Path("runs") / f"margin-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    check_out(out, force=False)
+    out = out_folder(args, "margin")
     t0 = time.perf_counter()
-    rows: list[dict] = []
-
-    def done(row: dict) -> None:
-        rows.append(row)
-        if not args.quiet:
-            print(f"{row['controller']} tdpa={'on' if row['tdpa'] else 'off'} compute_delay={row['compute_delay']}:"
-                  f" RTT margin {_ms(row['rtt_margin_s'])} ({len(row['probes'])} probes, {row['wall_s']:.0f} s)",
-                  file=sys.stderr)
-
-    if args.workers > 1 and len(jobs) > 1:
-        import multiprocessing
-
-        with ProcessPoolExecutor(min(args.workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
-            for row in pool.map(margin_row, jobs):
-                done(row)
-    else:
-        for job in jobs:
-            done(margin_row(job))
+    rows = run_jobs(margin_row, jobs, args.workers, None if args.quiet else lambda row: (
+        f"{row['controller']} tdpa={'on' if row['tdpa'] else 'off'} compute_delay={row['compute_delay']}:"
+        f" RTT margin {ms(row['rtt_margin_s'])} ({len(row['probes'])} probes, {row['wall_s']:.0f} s)"))
     order = {(j[1], j[2], j[3]): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["controller"], r["tdpa"], r["compute_delay"])])
     T = sc.sim.dt * sc.sim.steps_per_control
@@ -295,11 +298,30 @@ def run(args, argv) -> int:
     return EXIT_OK
 
 
-def _ms(v) -> str:
+def run_jobs(fn, jobs: list, workers: int, say=None) -> list:
+    """[fn(job) for job in jobs], in this process or on ``workers`` spawned processes; say(row), if given, is
+    printed to stderr as each row is done (the progress lines)."""
+    def collect(results) -> list:
+        rows = []
+        for row in results:
+            rows.append(row)
+            if say is not None:
+                print(say(row), file=sys.stderr)
+        return rows
+
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing
+
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+            return collect(pool.map(fn, jobs))
+    return collect(map(fn, jobs))
+
+
+def ms(v) -> str:
     return "n/a" if v is None else f"{v * 1e3:.4g} ms"
 
 
-def _cell(row: dict) -> str:
+def cell(row: dict) -> str:
     if "na" in row:
         return "n/a"
     if row["rtt_margin_s"] is None:
@@ -320,13 +342,13 @@ def table(doc: dict) -> str:
     by = {(r["controller"], r["tdpa"], r["compute_delay"]): r for r in doc["rows"]}
     names = list(dict.fromkeys(r["controller"] for r in doc["rows"]))
     for n in names:
-        lines.append(f"| {n} | " + " | ".join(_cell(by[(n, *k)]) if (n, *k) in by else "-" for k in keys) + " |")
+        lines.append(f"| {n} | " + " | ".join(cell(by[(n, *k)]) if (n, *k) in by else "-" for k in keys) + " |")
     lines += ["", "First failing round trip and why:", ""]
     for r in doc["rows"]:
         if "na" in r or r["rtt_first_fail_s"] is None:
             continue
         lines.append(f"- {r['controller']}, TDPA {'on' if r['tdpa'] else 'off'}, compute_delay {r['compute_delay']}:"
-                     f" {_ms(r['rtt_first_fail_s'])}: {r['why_failed'][:160]}")
+                     f" {ms(r['rtt_first_fail_s'])}: {r['why_failed'][:160]}")
     return "\n".join(lines)
 
 

@@ -77,8 +77,9 @@ class BilateralTSM:
     """
 
     def __init__(self, *, name: str, model: NominalModel, tsm: TSM, tau_max: float,
-                 observer_P: ENDOB | None, observer_F: ENDOB | None, defer: bool = False):
+                 observer_P: ENDOB | None, observer_F: ENDOB | None, defer: bool = False, dt: float = 0.0):
         self.name = name
+        self.dt = dt  # the control period [s]: only the e_F low-pass (tsm.T_eF > 0) needs it
         self.defer = defer  # observers updated by ``observe`` at the next step (teleop_mj.control.sites.AppliedSite)
         self.model = model
         self.tsm = tsm
@@ -92,6 +93,7 @@ class BilateralTSM:
             if obs is not None:
                 obs.reset()
         self.force_loop = False
+        self.e_F_lp = 0.0
         self.e_P = self.de_P = self.e_F = 0.0
         self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = 0.0
         self.sigma = 0.0
@@ -101,13 +103,13 @@ class BilateralTSM:
         # the law's constants by name (teleop_mj.laws.tsm); NominalModel is the slow obvious reference (tests compare)
         md = self.model
         self.constants = tsm_law.constants(md.n, self.tsm, alpha=md.alpha, beta=md.beta, l_m=md.l_m, l_s=md.l_s,
-                                           tau_max=self.tau_max)
+                                           tau_max=self.tau_max, dt=self.dt)
 
     def step(self, m: Measurement) -> tuple[float, float]:
         o_P, o_F = self.observer_P or _ABSENT, self.observer_F or _ABSENT
         (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, self.force_loop, e_P, de_P, e_F, sigma,
-         o_P.state, o_F.state, self.v_P, self.v_F) = tsm_law.step(
-            self.constants, o_P.spec, o_P.L_w, o_P.state, o_F.spec, o_F.L_w, o_F.state, self.force_loop,
+         o_P.state, o_F.state, self.v_P, self.v_F, self.e_F_lp) = tsm_law.step(
+            self.constants, o_P.spec, o_P.L_w, o_P.state, o_F.spec, o_F.L_w, o_F.state, self.force_loop, self.e_F_lp,
             m.q_m, m.dq_m, m.q_s, m.dq_s, m.f_h, m.f_e, m.contact_h, m.contact_e, self.defer)
         self.q_m, self.q_s = m.q_m, m.q_s
         self.e_P, self.de_P, self.e_F, self.sigma = e_P, de_P, e_F, sigma
@@ -138,4 +140,4 @@ def make_controller(method: str, scenario, *, l_m: float, l_s: float, dt: float,
         obs_P = make_observer(binomial_gains(r, ob.o_P), dt)
         obs_F = make_observer(binomial_gains(r, ob.o_F), dt)
     return BilateralTSM(name=method, model=model, tsm=scenario.tsm, tau_max=scenario.teleop.tau_max,
-                        observer_P=obs_P, observer_F=obs_F, defer=defer)
+                        observer_P=obs_P, observer_F=obs_F, defer=defer, dt=dt)

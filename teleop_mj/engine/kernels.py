@@ -133,10 +133,11 @@ STOP_NONE, STOP_RANGE, STOP_LOST_HAND, STOP_LOST_BODY = 0.0, 1.0, 2.0, 3.0
 # step's observer inputs v_P, v_F, its (q_m, q_s) and the torques it computed)
 _LS, LS_SIZE = _layout(("FORCE_LOOP", 1), ("U_P", 1), ("U_F", 1), ("D_P_HAT", 1), ("D_F_HAT", 1), ("SAT", 1),
                        ("XP", 2 * OBS_WIDTH), ("XF", 2 * OBS_WIDTH), ("V_P", 1), ("V_F", 1), ("Q_M", 1), ("Q_S", 1),
-                       ("TAU_M", 1), ("TAU_S", 1))
+                       ("TAU_M", 1), ("TAU_S", 1), ("E_F_LP", 1))
 LS_FORCE_LOOP, LS_U_P, LS_U_F, LS_D_P_HAT, LS_D_F_HAT, LS_SAT, LS_XP, LS_XF = (
     _LS[k] for k in ("FORCE_LOOP", "U_P", "U_F", "D_P_HAT", "D_F_HAT", "SAT", "XP", "XF"))
 LS_V_P, LS_V_F, LS_Q_M, LS_Q_S, LS_TAU_M, LS_TAU_S = (_LS[k] for k in ("V_P", "V_F", "Q_M", "Q_S", "TAU_M", "TAU_S"))
+LS_E_F_LP = _LS["E_F_LP"]  # the e_F low-pass's state (tsm.T_eF > 0)
 
 LOG_WIDTH = 22  # len(teleop_mj.result.LOG_COLUMNS); + 6 NEXT_COLUMNS when decimated
 PAYLOAD = 5  # (q, dq, f, contact, the torque applied the step before) per packet; PaperSite sends the first 4
@@ -225,12 +226,14 @@ def law_step(P, ls, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
     (defer: the observers' update left to ``law_observe``, its inputs kept in ls)."""
     spec_P, L_P, state_P = _observer(P, ls, P_OBS_P, P_LP, LS_XP)
     spec_F, L_F, state_F = _observer(P, ls, P_OBS_F, P_LF, LS_XF)
-    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, v_P, v_F) = tsm_law.step(
+    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, v_P, v_F,
+     e_F_lp) = tsm_law.step(
         tsm_law.Law(*block(P, P_LAW, N_LAW)), spec_P, L_P, state_P, spec_F, L_F, state_F,
-        ls[LS_FORCE_LOOP] != 0.0, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
+        ls[LS_FORCE_LOOP] != 0.0, ls[LS_E_F_LP], q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
     _store(ls, LS_XP, state_P)
     _store(ls, LS_XF, state_F)
     ls[LS_FORCE_LOOP] = 1.0 if force_loop else 0.0
+    ls[LS_E_F_LP] = e_F_lp
     ls[LS_U_P], ls[LS_U_F], ls[LS_D_P_HAT], ls[LS_D_F_HAT] = u_P, u_F, d_P_hat, d_F_hat
     ls[LS_SAT] = 1.0 if sat else 0.0
     if defer:

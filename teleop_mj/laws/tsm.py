@@ -17,30 +17,43 @@ from teleop_mj.laws import observer as obs
 # the law's constants: lever lengths l_m, l_s and alpha l_s, beta; the nominal b, g and 1 / a (Sect. 2);
 # D_hn l_m and beta D_en l_s; the TSM gains (gamma2 = 2 - gamma, inv_c1g = 1 / (c_1 gamma)); the torque map's
 # coefficients (teleop_mj.laws.torque_map.coefficients), tau_max; the kinematics (sine: s = l sin q) and
-# alpha, D_hn, beta D_en, a_mn, a_sn of eqs. (11), (13)
+# alpha, D_hn, beta D_en, a_mn, a_sn of eqs. (11), (13); the e_F low-pass (tsm.T_eF > 0) and its coefficient
 Law = namedtuple("Law", (
     "l_m", "l_s", "al_s", "beta", "b_mn_q", "b_mn_dq", "g_mn", "inv_a_mn", "b_sn_q", "b_sn_dq", "g_sn", "inv_a_sn",
     "Dl_m", "bDl_s", "c_1", "gamma", "gamma2", "inv_c1g", "K_P", "eta_1", "rho_1", "eta_2", "rho_2", "K_F",
-    "tm_uP", "tm_uF", "ts_uP", "ts_uF", "tau_max", "sine", "alpha", "D_hn", "bD_en", "a_mn", "a_sn"))
+    "tm_uP", "tm_uF", "ts_uP", "ts_uF", "tau_max", "sine", "alpha", "D_hn", "bD_en", "a_mn", "a_sn",
+    "lp_F", "a_F"))
 
 
-def constants(n, tsm, *, alpha, beta, l_m, l_s, tau_max) -> Law:
-    """The law's constants from the nominal parameters ``n`` (teleop_mj.params.Nominal) and gains ``tsm`` (TSM)."""
+def lowpass_coefficient(T: float, dt: float) -> float:
+    """a of the e_F low-pass y <- y + a (e_F - y): 1 - exp(-dt / T), the exact sampling of dy/dt = (e_F - y) / T
+    with e_F held over each step (a unit step reads 1 - exp(-(n + 1) dt / T) n steps after the step's sample)."""
+    return 1.0 - math.exp(-dt / T)
+
+
+def constants(n, tsm, *, alpha, beta, l_m, l_s, tau_max, dt: float = 0.0) -> Law:
+    """The law's constants from the nominal parameters ``n`` (teleop_mj.params.Nominal) and gains ``tsm`` (TSM);
+    dt, the control period [s], is needed only by the e_F low-pass (tsm.T_eF > 0)."""
     coef = torque_map.coefficients(n.a_mn, n.a_sn, n.D_hn, n.D_en, alpha, beta, l_m, l_s)
+    lp = tsm.T_eF > 0
+    if lp and not dt > 0:
+        raise ValueError(f"tsm.T_eF = {tsm.T_eF!r}: the e_F low-pass needs the control period (give dt > 0)")
     return Law(l_m, l_s, alpha * l_s, beta, n.b_mn_q, n.b_mn_dq, n.g_mn, 1.0 / n.a_mn, n.b_sn_q, n.b_sn_dq, n.g_sn,
                1.0 / n.a_sn, n.D_hn * l_m, beta * n.D_en * l_s,
                tsm.c_1, tsm.gamma, 2.0 - tsm.gamma, 1.0 / (tsm.c_1 * tsm.gamma), tsm.K_P, tsm.eta_1, tsm.rho_1,
                tsm.eta_2, tsm.rho_2, tsm.K_F, *coef, tau_max,
-               n.kinematics == "sine", alpha, n.D_hn, beta * n.D_en, n.a_mn, n.a_sn)
+               n.kinematics == "sine", alpha, n.D_hn, beta * n.D_en, n.a_mn, n.a_sn,
+               lp, lowpass_coefficient(tsm.T_eF, dt) if lp else 1.0)
 
 
 @jitable
-def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, q_m, dq_m, q_s, dq_s, f_h, f_e,
+def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, e_F_lp, q_m, dq_m, q_s, dq_s, f_h, f_e,
          contact_h, contact_e, defer):
     """One control step on one measurement, with the observers' states (teleop_mj.laws.observer;
     spec.present False: no observer, d_hat = 0): (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, saturated,
-    force_loop, e_P, de_P, e_F, sigma, state_P, state_F, v_P, v_F), state_P, state_F the observers' new
-    states and v_P = u_P' + f_1n, v_F = u_F' + f_2n their inputs (eq. 20) from the torques computed here.
+    force_loop, e_P, de_P, e_F, sigma, state_P, state_F, v_P, v_F, e_F_lp), state_P, state_F the observers' new
+    states and v_P = u_P' + f_1n, v_F = u_F' + f_2n their inputs (eq. 20) from the torques computed here;
+    e_F_lp the e_F low-pass's state (c.lp_F, tsm.T_eF > 0; else it stays as given).
 
     defer: leave the observers' update to ``observe`` at the next step (a split site, which learns the
     other site's applied torque only then); the states returned are then only estimated.
@@ -92,8 +105,12 @@ def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, q_m, dq_m, q
             state_F = obs.estimate(spec_F, state_F, L_F, e_F)
             d_F_hat = state_F[1][0]
         rho_2 = c.rho_2
-        tsm_F = c.eta_2 * (e_F**rho_2 if e_F >= 0.0 else -((-e_F) ** rho_2))
-        u_F = -f_2n - d_F_hat - tsm_F - c.K_F * e_F
+        e_Fb = e_F  # what the feedback terms see: e_F, or (tsm.T_eF > 0) e_F low-passed, restarted at onset
+        if c.lp_F:
+            e_F_lp = e_F_lp + c.a_F * (e_F - e_F_lp) if force_loop else e_F
+            e_Fb = e_F_lp
+        tsm_F = c.eta_2 * (e_Fb**rho_2 if e_Fb >= 0.0 else -((-e_Fb) ** rho_2))
+        u_F = -f_2n - d_F_hat - tsm_F - c.K_F * e_Fb
     else:
         u_F = 0.0
 
@@ -106,7 +123,7 @@ def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, q_m, dq_m, q
         if in_contact and spec_F.present:
             state_F = obs.update(spec_F, state_F, L_F, v_F)
     return (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, in_contact, e_P, de_P, e_F, sigma, state_P, state_F,
-            v_P, v_F)
+            v_P, v_F, e_F_lp)
 
 
 @jitable
