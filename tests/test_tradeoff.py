@@ -130,11 +130,13 @@ def test_tradeoff_end_to_end_writes_table_csv_json_and_figure(tiny):
             k = int(round(r["rtt_margin_s"] / (2 * doc["control_dt_s"])))
             assert by[k]["passed"] and not by[k + 1]["passed"]
         assert set(r["targets"]) == {"0", "1 step", "10 ms", "100 ms"}
+        assert r["e_F_rms_after_1s_0"] == r["targets"]["0"]["e_F_rms_after_1s"] is not None
         assert r["targets"]["1 step"]["compute_delay"] == 1 and r["targets"]["100 ms"]["rtt_s"] == pytest.approx(0.1)
     # the filter costs force precision at zero delay
     assert doc["rows"][1]["e_F_rms_0"] > doc["rows"][0]["e_F_rms_0"]
     rows = list(csv.DictReader(io.StringIO((out / "tradeoff.csv").read_text())))
     assert len(rows) == 2 and float(rows[1]["value"]) == 0.005 and "100_ms_E_2port_min_J" in rows[0]
+    assert float(rows[0]["e_F_rms_after_1s_0"]) == doc["rows"][0]["e_F_rms_after_1s_0"]
     md = (out / "tradeoff.md").read_text()
     assert "| endob-applied | tsm.T_eF = 0.005 |" in md and "survive" in md
     assert (out / "tradeoff.png").stat().st_size > 1000

@@ -4,7 +4,8 @@ For each family (one scenario key, a few values) and each controller (default th
 ``endob-applied``, ``ndob-applied``), each value gets:
 
 - its precision at zero delay: RMS e_P_tip and RMS e_F in the lifted window (teleop_mj.metrics) of the
-  zero-delay probe of its margin search (the paper's loop, compute_delay 0);
+  zero-delay probe of its margin search (the paper's loop, compute_delay 0), and over t >= 1 s (``TRANSIENT``:
+  the contact transients and the lift-off included);
 - its delay margin: ``teleop_mj.analysis.margin.margin_row`` (bisection with the checks below the
   boundary; the same task criteria ``Criteria``), compute_delay 0;
 - whether it survives each of ``TARGETS``: a wire (for E_2port at zero delay), one control step of computation
@@ -62,6 +63,9 @@ FAMILIES = {
     "K_P": Family("tsm.K_P", (10.0, 5.0, 2.0, 1.0, 0.5, 0.2), "position loop's linear gain K_P of eq. (27)"),
 }
 CONTROLLERS = ("endob-applied", "ndob-applied")
+# the precision over t >= 1 s (teleop_mj.metrics' after_1s: with the contact transients and the lift-off, which the
+# lifted window leaves out), of the zero-delay run: where a softer force loop pays
+TRANSIENT = ("e_P_tip_rms_after_1s", "e_F_rms_after_1s")
 # (name, compute_delay, round trip [s]) each point is probed at besides its margin search
 TARGETS = (("0", 0, 0.0), ("1 step", 1, 0.0), ("10 ms", 0, 0.010), ("100 ms", 0, 0.100))
 
@@ -84,8 +88,9 @@ def target_probe(sc, name: str, cd: int, rtt: float, crit: margin.Criteria, dura
     r = simulate(margin.probe_scenario(sc, m, tdpa=False, compute_delay=cd, duration=duration), name, seed=seed)
     ok, why, seen = margin.verdict(r, crit)
     E = two_port_energy(r) if r.t.size > 1 else np.zeros(1)
+    met = r.metrics()
     return {"compute_delay": cd, "rtt_s": 2 * m * T, "passed": ok, "why": why,
-            "e_P_rms_lifted": r.metrics().get("e_P_rms_lifted"), **seen,
+            **{k: met.get(k) for k in ("e_P_rms_lifted", *TRANSIENT)}, **seen,
             "E_2port_min_J": float(E.min()), "E_2port_final_J": float(E[-1])}
 
 
@@ -105,6 +110,7 @@ def trade_point(job) -> dict:
         targets[label] = target_probe(scv, name, cd, rtt, c, duration, seed)
     return {"controller": name, "family": fam, "key": key, "value": value,
             "zero_delay_passed": z["passed"], "e_P_tip_rms_0": z["e_P_tip_rms_lifted"], "e_F_rms_0": z["e_F_rms_lifted"],
+            **{f"{k}_0": targets["0"][k] for k in TRANSIENT},
             "rtt_margin_s": row["rtt_margin_s"], "monotone": row["monotone"],
             "rtt_largest_passing_s": row["rtt_largest_passing_s"], "rtt_first_fail_s": row["rtt_first_fail_s"],
             "why_failed": row["why_failed"], "targets": targets, "margin_probes": row["probes"],
@@ -234,7 +240,9 @@ def survivors(doc: dict) -> list[dict]:
                         "paper_value": r0["value"], "value": None if first is None else first["value"],
                         "e_P_tip_rms_0": None if first is None else first["e_P_tip_rms_0"],
                         "e_F_rms_0": None if first is None else first["e_F_rms_0"],
+                        "e_F_rms_after_1s_0": None if first is None else first["e_F_rms_after_1s_0"],
                         "paper_e_P_tip_rms_0": r0["e_P_tip_rms_0"], "paper_e_F_rms_0": r0["e_F_rms_0"],
+                        "paper_e_F_rms_after_1s_0": r0["e_F_rms_after_1s_0"],
                         "at_target": None if first is None else first["targets"][t["name"]]})
     return out
 
@@ -242,19 +250,21 @@ def survivors(doc: dict) -> list[dict]:
 def survivors_table(doc: dict) -> str:
     """Markdown: the gains that survive each target (``survivors``) and what they cost at zero delay."""
     lines = ["| controller | survives | family | nearest surviving value (paper's) | RMS e_P_tip at 0 [mm]"
-             " (paper's) | RMS e_F at 0 [N] (paper's) | at the target: RMS e_P_tip [mm], RMS e_F [N], min E_2port [J] |",
-             "|---|---|---|---|---|---|---|"]
+             " (paper's) | RMS e_F at 0 [N] (paper's) | RMS e_F at 0, t >= 1 s [N] (paper's) |"
+             " at the target: RMS e_P_tip [mm], RMS e_F [N], min E_2port [J] |",
+             "|---|---|---|---|---|---|---|---|"]
     for s in survivors(doc):
         if s["target"] == "0":
             continue
         if s["value"] is None:
             lines.append(f"| {s['controller']} | {s['target']} | {s['key']} | none of {doc['families'][s['family']]['values']}"
-                         f" ({s['paper_value']:g}) | | | |")
+                         f" ({s['paper_value']:g}) | | | | |")
             continue
         t = s["at_target"]
         lines.append(f"| {s['controller']} | {s['target']} | {s['key']} | {s['value']:g} ({s['paper_value']:g}) |"
                      f" {_g(s['e_P_tip_rms_0'], 1e3)} ({_g(s['paper_e_P_tip_rms_0'], 1e3)}) |"
                      f" {_g(s['e_F_rms_0'])} ({_g(s['paper_e_F_rms_0'])}) |"
+                     f" {_g(s['e_F_rms_after_1s_0'])} ({_g(s['paper_e_F_rms_after_1s_0'])}) |"
                      f" {_g(t['e_P_tip_rms_lifted'], 1e3)}, {_g(t['e_F_rms_lifted'])}, {_g(t['E_2port_min_J'])} |")
     return "\n".join(lines)
 
@@ -263,18 +273,20 @@ def table(doc: dict) -> str:
     """Markdown: one line per point, precision at zero delay, margin, and each target; then ``survivors_table``."""
     labels = [t["name"] for t in doc["targets"] if t["name"] != "0"]
     targets = {t["name"]: t for t in doc["targets"]}
-    lines = ["| controller | key = value | RMS e_P_tip at 0 [mm] | RMS e_F at 0 [N] | RTT margin | "
-             + " | ".join(f"survives {x}" for x in labels) + " |", "|---|---|---|---|---|" + "---|" * len(labels)]
+    lines = ["| controller | key = value | RMS e_P_tip at 0 [mm] | RMS e_F at 0 [N] | RMS e_F at 0, t >= 1 s [N] |"
+             " RTT margin | " + " | ".join(f"survives {x}" for x in labels) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(labels)]
     for r in doc["rows"]:
         cell = margin.cell(r)
         lines.append(f"| {r['controller']} | {r['key']} = {r['value']:g} | {_g(r['e_P_tip_rms_0'], 1e3)} |"
-                     f" {_g(r['e_F_rms_0'])} | {cell} | " + " | ".join(_survives(r, targets[x]) for x in labels) + " |")
+                     f" {_g(r['e_F_rms_0'])} | {_g(r['e_F_rms_after_1s_0'])} | {cell} | " + " | ".join(_survives(r, targets[x]) for x in labels) + " |")
     lines += ["", "The gains that survive each target, nearest the paper's first, and what they cost at zero delay:", "",
               survivors_table(doc)]
     return "\n".join(lines)
 
 
-CSV_COLUMNS = ("controller", "family", "key", "value", "e_P_tip_rms_0", "e_F_rms_0", "rtt_margin_s", "monotone",
+CSV_COLUMNS = ("controller", "family", "key", "value", "e_P_tip_rms_0", "e_F_rms_0", "e_P_tip_rms_after_1s_0",
+               "e_F_rms_after_1s_0", "rtt_margin_s", "monotone",
                "rtt_largest_passing_s", "rtt_first_fail_s")
 
 
@@ -294,20 +306,22 @@ def to_csv(doc: dict) -> str:
 
 
 def draw(doc: dict, path: Path) -> None:
-    """Two panels: RMS e_P_tip and RMS e_F at zero delay against the RTT margin, one line per (controller,
-    family), the paper's default point ringed; 10 ms and 100 ms marked."""
+    """Four panels: RMS e_P_tip and RMS e_F at zero delay (lifted window; t >= 1 s) against the RTT margin, one
+    line per (controller, family), the paper's default point ringed; 10 ms and 100 ms marked."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     from teleop_mj.outputs.figures import DPI
 
-    fig = Figure(figsize=(12, 5), dpi=DPI)
+    fig = Figure(figsize=(12, 9), dpi=DPI)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 2)
+    axes = fig.subplots(2, 2).ravel()
     floor = doc["control_dt_s"] * 1e3  # ms: a margin of 0 drawn at one control period
     groups = list(dict.fromkeys((r["controller"], r["family"]) for r in doc["rows"]))
     markers = {c: m for c, m in zip(dict.fromkeys(g[0] for g in groups), "os^vD")}
-    for ax, key, scale, unit in ((axes[0], "e_P_tip_rms_0", 1e3, "mm"), (axes[1], "e_F_rms_0", 1.0, "N")):
+    panels = ((axes[0], "e_P_tip_rms_0", 1e3, "mm", "lifted window"), (axes[1], "e_F_rms_0", 1.0, "N", "lifted window"),
+              (axes[2], "e_P_tip_rms_after_1s_0", 1e3, "mm", "t >= 1 s"), (axes[3], "e_F_rms_after_1s_0", 1.0, "N", "t >= 1 s"))
+    for ax, key, scale, unit, window in panels:
         for g in groups:
             pts = [r for r in doc["rows"] if (r["controller"], r["family"]) == g and r[key] is not None]
             if not pts:
@@ -321,12 +335,17 @@ def draw(doc: dict, path: Path) -> None:
         for x in (10.0, 100.0):
             ax.axvline(x, color="k", ls=":", lw=1)
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        if unit == "N":  # e_F spans decades; e_P_tip barely moves (the linear map's geometric error): linear
+            ax.set_yscale("log")
+        else:
+            ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_xlabel("round-trip delay margin [ms] (left edge: none)")
-        ax.set_ylabel(f"RMS {key.split('_rms')[0]} in the lifted window at zero delay [{unit}]")
+        ax.set_ylabel(f"RMS {key.split('_rms')[0]} at zero delay, {window} [{unit}]")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_title("Precision at zero delay vs delay margin: position")
-    axes[1].set_title("... force (ringed: the paper's gains)")
+    axes[0].set_title("Precision at zero delay vs delay margin: position (lifted window)")
+    axes[1].set_title("force (lifted window; ringed: the paper's gains)")
+    axes[2].set_title("position, t >= 1 s (with the lift-off transient)")
+    axes[3].set_title("force, t >= 1 s (with the lift-off transient)")
     axes[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
