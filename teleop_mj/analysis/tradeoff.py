@@ -308,6 +308,7 @@ def to_csv(doc: dict) -> str:
 def draw(doc: dict, path: Path) -> None:
     """Four panels: RMS e_P_tip and RMS e_F at zero delay (lifted window; t >= 1 s) against the RTT margin, one
     line per (controller, family), the paper's default point ringed; 10 ms and 100 ms marked."""
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -319,6 +320,7 @@ def draw(doc: dict, path: Path) -> None:
     floor = doc["control_dt_s"] * 1e3  # ms: a margin of 0 drawn at one control period
     groups = list(dict.fromkeys((r["controller"], r["family"]) for r in doc["rows"]))
     markers = {c: m for c, m in zip(dict.fromkeys(g[0] for g in groups), "os^vD")}
+    colors = matplotlib.colormaps["tab20"]  # one colour per (controller, family): the default cycle has 10
     panels = ((axes[0], "e_P_tip_rms_0", 1e3, "mm", "lifted window"), (axes[1], "e_F_rms_0", 1.0, "N", "lifted window"),
               (axes[2], "e_P_tip_rms_after_1s_0", 1e3, "mm", "t >= 1 s"), (axes[3], "e_F_rms_after_1s_0", 1.0, "N", "t >= 1 s"))
     for ax, key, scale, unit, window in panels:
@@ -328,7 +330,8 @@ def draw(doc: dict, path: Path) -> None:
                 continue
             xs = [max(floor, (r["rtt_margin_s"] or 0.0) * 1e3) for r in pts]
             ys = [r[key] * scale for r in pts]
-            line, = ax.plot(xs, ys, marker=markers[g[0]], ms=5, lw=1, label=f"{g[0]}: {pts[0]['key']}")
+            line, = ax.plot(xs, ys, marker=markers[g[0]], ms=5, lw=1, label=f"{g[0]}: {pts[0]['key']}",
+                            color=colors(groups.index(g) % 20))
             ax.plot(xs[:1], ys[:1], marker="o", ms=11, mfc="none", color=line.get_color())
             for x, y, r in zip(xs, ys, pts):
                 ax.annotate(f"{r['value']:g}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
@@ -346,6 +349,6 @@ def draw(doc: dict, path: Path) -> None:
     axes[1].set_title("force (lifted window; ringed: the paper's gains)")
     axes[2].set_title("position, t >= 1 s (with the lift-off transient)")
     axes[3].set_title("force, t >= 1 s (with the lift-off transient)")
-    axes[1].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc="lower right", ncol=2)  # the position panels are flat: room for it
     fig.tight_layout()
     fig.savefig(path)
