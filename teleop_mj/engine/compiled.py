@@ -8,7 +8,9 @@ every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and 
 for this step and the armature for the next. That is the Python engine's mj_step1 / sense /
 controller / mj_step2 split, step for step. The run advances in chunks
 ``mj_step(m, d, nstep=chunk)`` ending where the Python loop checks (every WARNING_CHECK steps):
-between chunks Python hands over the next block of sensor noise, checks the stop flags set by the
+between chunks Python hands over the next block of sensor noise and of the links' packet draws
+(teleop_mj.network.channel.Link.fill; the kernels run teleop_mj.laws.channel on the links' own
+states, so their counts are the links' statistics after the run), checks the stop flags set by the
 compiled code (range divergence, a lost contact), stop requests and MuJoCo's warnings, and updates
 the progress bar. The callback is always unregistered in ``finally``.
 
@@ -29,8 +31,9 @@ import mujoco
 import numpy as np
 
 from teleop_mj.control.controller import BilateralTSM, Measurement
-from teleop_mj.control.sites import AppliedSite
+from teleop_mj.control.sites import AppliedSite, PaperSite
 from teleop_mj.engine import kernels as K
+from teleop_mj.engine import site_kernels
 from teleop_mj.engine.step import (NOISE_BLOCK, WARNING_CHECK, Diverged, Sensors, channel_hint, check_state,
                                    check_warnings, next_row, run_result)
 from teleop_mj.laws.operator import Path
@@ -137,6 +140,7 @@ def _callback_shielded():
 # ------------------------------------------------------------------ what the engine covers
 def uncovered(scenario, controller, plant) -> str:
     """Why the compiled engine cannot run this, or "" when it can."""
+    from teleop_mj.control.architectures import ARCHITECTURES
     from teleop_mj.control.controller import METHODS
     from teleop_mj.control.sites import SPLITS
 
@@ -144,18 +148,13 @@ def uncovered(scenario, controller, plant) -> str:
         return "numba is not installed (pip install numba)"
     if not isinstance(controller, str):
         return "the controller is a Python object (a user's controller runs on the Python engine)"
-    if controller not in METHODS and controller not in SPLITS:
-        return (f"controller {controller!r} is not one of the paper's methods or their causal splits"
-                f" ({', '.join((*METHODS, *SPLITS))})")
+    if controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
+        return (f"controller {controller!r} is not a built-in controller"
+                f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
     if plant is not None and plant.k != 0:
         return "the plant passed in has already advanced"
     if scenario.operator.excitation != "none":
         return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
-    ch = scenario.channel
-    if ch.jitter or ch.loss or ch.rate_hz:
-        return "the channel has jitter, loss or a packet rate (only a constant delay is compiled)"
-    if scenario.passivity.tdpa:
-        return "passivity.tdpa = true"
     return ""
 
 
@@ -163,7 +162,8 @@ def uncovered(scenario, controller, plant) -> str:
 def _params(scenario, plant, controller) -> np.ndarray:
     sim = scenario.sim
     two = not isinstance(controller, BilateralTSM)
-    law = controller.master.law if two else controller
+    arch = two and not isinstance(controller.master, PaperSite)  # a classic architecture's TDPA-wrapped halves
+    law = None if arch else controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
     P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
@@ -177,13 +177,16 @@ def _params(scenario, plant, controller) -> np.ndarray:
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    K.put(P, "LAW", law.constants)
-    for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
-        if obs is not None:
-            K.put(P, block, obs.spec)
-            K.put(P, gains, obs.L_w)
+    if arch:
+        site_kernels.put(P, K.P_SITE_M, controller.master)
+        site_kernels.put(P, K.P_SITE_S, controller.slave)
+    else:
+        K.put(P, "LAW", law.constants)
+        for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
+            if obs is not None:
+                K.put(P, block, obs.spec)
+                K.put(P, gains, obs.L_w)
     if two:
-        P[K.P_BASE_F], P[K.P_BASE_B] = controller.forward._base, controller.backward._base
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
     return P
@@ -203,6 +206,9 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     c = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     c.reset()
     two = not isinstance(c, BilateralTSM)
+    links = (c.forward, c.backward) if two else ()
+    for link in links:  # the links' states carry the payload floats: the kernels run the law on them
+        link.reset(floats=K.PAYLOAD)
     m, d = plant.model, plant.data
 
     P = _params(scenario, plant, c)
@@ -216,13 +222,13 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = K.net_width(P[K.P_APPLIED] != 0.0)
+    net_width = (site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
+                 else K.net_width(P[K.P_APPLIED] != 0.0))
     assert not two or net_width == len(c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
-    RF = np.zeros((int(P[K.P_BASE_F]) + 1) * K.PAYLOAD)
-    RB = np.zeros((int(P[K.P_BASE_B]) + 1) * K.PAYLOAD)
+    RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
     arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
@@ -270,6 +276,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
         try:
             while k < n_steps:
                 end = 1 if k == 0 else min(n_steps, k + WARNING_CHECK)  # ends where the Python loop checks
+                for link in links:  # the draws of the packets this chunk sends (a block ahead at most)
+                    link.fill(((end - 1) // N) // link.every)
                 if noisy:
                     need = ((end - 1) // N) // NOISE_BLOCK
                     while drawn <= need:
@@ -314,11 +322,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     if status == "ok" and progress is not None:
         progress(1.0)
     net = None
-    if two:  # the channel's counts, kept by the kernels, back into the links' statistics
-        f, b = c.forward, c.backward
-        f.sent = b.sent = int(S[K.S_SENT])
-        f.delays = [f._base * f.period] * int(S[K.S_ARR_F])
-        b.delays = [b._base * b.period] * int(S[K.S_ARR_B])
+    if two:  # the links' counts are in their states, which the kernels ran on
         net = NET[: rows_n * net_width].reshape(rows_n, net_width)
     return run_result(rows, net, scenario=scenario, controller=c, plant=plant, wall_s=wall, seed=seed, status=status,
                       message=message, stop_signal=stop_signal,
