@@ -1,6 +1,6 @@
 """The delay study: every architecture, with and without TDPA, over round-trip delays, jitter, loss and rate.
 
-    python scripts/delay_study.py [--workers 2] [--duration 10] [--out docs]   # 123 runs: 21 min on 2 loaded cores
+    python scripts/delay_study.py [--workers 2] [--duration 10] [--out docs]   # 233 runs, compiled engine
     python scripts/delay_study.py --replot docs/delay_study.json              # redraw from the JSON
 
 Runs the `lift` scenario (10 s) for each controller (the two directions' delays equal, one way = half the
@@ -38,7 +38,7 @@ from pathlib import Path
 PAPER = ("endob", "ndob", "baseline", "endob-applied", "ndob-applied")  # the splits and the causal splits
 CLASSIC = ("pp", "pf", "4ch", "wave")
 PAPER_RTS_MS = (0, 0.2, 2, 10, 20, 50, 100, 200, 500, 1000)
-CLASSIC_RTS_MS = (0, 20, 100, 1000)  # trimmed (no 2, 10, 50, 200, 500 ms): a Python-engine run takes ~30 s here
+CLASSIC_RTS_MS = (0, 2, 10, 20, 50, 100, 200, 500, 1000)
 LOSSY = {"channel.delay": 0.01, "channel.jitter": 0.01, "channel.loss": 0.1}
 LOSSY_LABEL = "20 ms + jitter 10 ms + 10 % loss"
 SEEDS = (0, 1, 2, 3, 4)
