@@ -93,6 +93,9 @@ class Sim(Validated):
                 raise ValueError(f"sim.control_dt = {self.control_dt!r} and sim.control_every = {self.control_every}:"
                                  " give one of the two")
             n = self.control_dt / self.dt
+            if not n <= 2e8:  # more physics steps per control step than a run can have (inf included)
+                raise ValueError(f"sim.control_dt = {self.control_dt!r}: at most 2e8 physics steps sim.dt = {self.dt!r}"
+                                 " per control step; choose a shorter control period")
             if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
                 raise ValueError(f"sim.dt = {self.dt!r} is not a whole fraction of the control period sim.control_dt"
                                  f" = {self.control_dt!r}: choose dt = control_dt / N for a whole N >= 1")

@@ -33,7 +33,7 @@ def _period_ok(period):  # observer poles: o T <= min(1, 2/r) for the faster pol
 
 def _whole_steps(x):  # a control period that is a whole number >= 1 of physics steps
     n = x / DT
-    return round(n) >= 1 and abs(n - round(n)) <= 1e-9 * n
+    return n <= 2e8 and round(n) >= 1 and abs(n - round(n)) <= 1e-9 * n
 
 
 ANY = lambda v: True  # noqa: E731
@@ -183,3 +183,12 @@ def test_edge_values_are_taken_exactly_when_the_oracle_allows_them():
                 assert name in str(exc), str(exc)
                 taken = False
             assert taken == _allowed(name, value), f"{name} = {value!r}: taken {taken}"
+
+
+def test_a_control_period_of_more_steps_than_a_run_can_have_is_refused_naming_the_key():
+    """Found by hypothesis: sim.control_dt = 1.8e304 made control_dt / dt overflow round() (an OverflowError)."""
+    import pytest
+
+    for value in (1.8e304, 1e6):
+        with pytest.raises(ValueError, match=r"sim.control_dt = .*: at most 2e8 physics steps"):
+            preset("lift").replace({"sim.control_dt": value})
