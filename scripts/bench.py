@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
     ap.add_argument("--channel-only", action="store_true", help="measure only the lossy channel's figure")
+    ap.add_argument("--study-only", action="store_true",
+                    help="measure only the delay study's wall time against N_runs x steps x bare step / cores")
+    ap.add_argument("--study-runs", type=int, default=24, help="delay-study cases --study-only runs (spread over all)")
     ap.add_argument("--architectures-only", action="store_true",
                     help="measure only pp, pf, 4ch, wave with TDPA over the channel, compiled and Python / bare nstep")
     ap.add_argument("--against", metavar="TREE", help="also time the 10 s run's loop in another source tree of"
@@ -91,6 +94,9 @@ def main(argv=None) -> int:
         return 0
     if args.architectures_only:
         _report(architectures(args.scenario, args.repeats), args.json)
+        return 0
+    if args.study_only:
+        _report(study(args.study_runs), args.json)
         return 0
     if args.video_only:
         out = video_fps(preset(args.scenario), args.controller, args.repeats, args.video_seconds)
@@ -221,6 +227,39 @@ def architectures(scenario: str, repeats: int) -> dict:
             out[f"{name}_tdpa_{engine}_over_bare_nstep"] = out[f"{name}_tdpa_{engine}_us"] / out["arch_bare_nstep_us"]
     out["arch_channel"] = ", ".join(f"{k} = {v}" for k, v in ARCH_CHANNEL.items())
     return out
+
+
+def study(runs: int) -> dict:
+    """The delay study's cost against its ideal: ``runs`` of its cases (spread evenly over the whole grid:
+    every controller, channel and TDPA setting), run as the study runs them (scripts/delay_study.py: one
+    pool of os.cpu_count() workers, fresh processes), wall time over runs x steps x bare mj_step(nstep) /
+    cores, the bare step timed on the lift model just before and after (the smaller)."""
+    import os
+    import time
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import delay_study
+
+    cases = delay_study.cases(10.0)
+    picked = [cases[round(i * (len(cases) - 1) / max(1, runs - 1))] for i in range(min(runs, len(cases)))]
+    plant = LiftPlant(preset("lift"))
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    bare0 = per_step(bare_nstep, 100_000)
+    cores = os.cpu_count() or 1
+    t0 = time.perf_counter()
+    rows = delay_study.run_all(picked, cores)
+    wall = time.perf_counter() - t0
+    plant.reset()
+    bare = min(bare0, per_step(bare_nstep, 100_000))
+    steps = sum(round(c["overrides"]["sim.duration"] / 1e-4) for c in picked)
+    engines = sorted({r["engine"] for r in rows})
+    return {"study_runs": len(picked), "study_engines": ", ".join(engines), "study_wall_s": wall,
+            "study_bare_nstep_us": bare * 1e6, "study_cores": cores,
+            "study_ideal_s": steps * bare / cores, "study_over_ideal": wall / (steps * bare / cores)}
 
 
 def against(tree: str, scenario: str, controller: str, repeats: int) -> dict:

@@ -378,6 +378,20 @@ def write(out: Path, rows: list[dict], cmd: str, wall: float, workers) -> None:
     figure(rows, out / "delay_study.png")
 
 
+def run_all(todo: list[dict], workers: int, progress=None) -> list[dict]:
+    """Every case on a pool of ``workers`` fresh processes (they die with this one), rows in order."""
+    from teleop_mj.runner import die_with
+
+    rows = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=die_with, initargs=(os.getpid(),)) as pool:
+        for i, row in enumerate(pool.map(run_case, todo), 1):
+            rows.append(row)
+            if progress is not None:
+                progress(i, row)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -411,13 +425,13 @@ def main(argv=None) -> int:
         todo = [c for c in todo if c["controller"] in keep]
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        rows = []
-        for i, row in enumerate(pool.map(run_case, todo), 1):
-            rows.append(row)
-            print(f"[{i}/{len(todo)}] {row['case']} {row['controller']} tdpa={row['tdpa']} seed={row['seed']}:"
-                  f" {row['status']} ({row['wall_s']:.1f} s, {(time.perf_counter() - t0) / 60:.1f} min)",
-                  file=sys.stderr, flush=True)
+
+    def progress(i: int, row: dict) -> None:
+        print(f"[{i}/{len(todo)}] {row['case']} {row['controller']} tdpa={row['tdpa']} seed={row['seed']}:"
+              f" {row['status']} ({row['wall_s']:.1f} s, {(time.perf_counter() - t0) / 60:.1f} min)",
+              file=sys.stderr, flush=True)
+
+    rows = run_all(todo, args.workers, progress)
     wall = time.perf_counter() - t0
     cmd = "python scripts/delay_study.py" + (" " + " ".join(argv) if argv else "")
     (args.out / "delay_study.json").write_text(json.dumps({"command": cmd, "wall_s": wall, "workers": args.workers,
