@@ -11,6 +11,10 @@ Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare nstep:  a bare ``mj_step(m, d, nstep=N)`` on the same model (MuJoCo's own loop, no Python per step);
 * compiled:    one step of the same run on the compiled engine (sim.engine = compiled: the loop inside
                MuJoCo's control callback), and compiled / bare nstep (the goal: <= 1.25);
+* plugin:      one step of the same run with the example compiled plugin (scripts/compiled_plugin_example.py)
+               on the compiled engine / bare nstep (the goal: <= 1.5), and on the Python engine / bare nstep;
+               and the call's cost: the example with its filter off (the paper's law, through the plugin's
+               C function) over the built-in endob, both compiled (--no-plugin skips);
 all interleaved in each repeat, so a loaded machine slows them alike;
 * lossy channel: endob-applied over a 50 ms channel each way with 5 ms jitter and 1 % loss, the same 10 s
                run on the compiled and on the Python engine, each over a bare ``mj_step(m, d, nstep=N)``
@@ -70,6 +74,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the numbers to this file")
     ap.add_argument("--no-artifacts", dest="artifacts", action="store_false", help="skip recording and video")
     ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
+    ap.add_argument("--no-plugin", dest="plugin", action="store_false", help="skip the compiled plugin's figures")
     ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
@@ -107,6 +112,13 @@ def main(argv=None) -> int:
             "run_wall_s": [], "run_wall_compiled_s": []}
     compiled = sc.replace({"sim.engine": "compiled"})
     compile_s = simulate(compiled.replace({"sim.duration": 0.01}), args.controller).engine["compile_s"]
+    if args.plugin:
+        example = _example()
+        dt = sc.sim.dt * sc.sim.steps_per_control
+        plugin_off = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt, tau_f=0.0)  # the paper's law
+        plugin = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt)
+        simulate(compiled.replace({"sim.duration": 0.01}), plugin)  # compiles (or loads) the plugin
+        best.update(plugin_compiled_us=[], plugin_python_us=[], plugin_off_compiled_us=[], endob_compiled_us=[])
     for _ in range(args.repeats):
         plant.reset()
         best["bare_us"].append(per_step(bare, 50_000) * 1e6)
@@ -115,6 +127,13 @@ def main(argv=None) -> int:
         rc = simulate(compiled, args.controller)
         best["closed_loop_compiled_us"].append(rc.wall_s / rc.steps * 1e6)
         best["run_wall_compiled_s"].append(rc.wall_s)
+        if args.plugin:
+            for key, engine, c in (("plugin_compiled_us", compiled, plugin), ("plugin_off_compiled_us", compiled,
+                                   plugin_off), ("endob_compiled_us", compiled, "endob"),
+                                   ("plugin_python_us", sc.replace({"sim.engine": "python"}), plugin)):
+                rp = simulate(engine, c)
+                assert rp.engine["name"] == engine.sim.engine and rp.status == "ok", rp.message
+                best[key].append(rp.wall_s / rp.steps * 1e6)
         plant.reset()
         best["plant_us"].append(per_step(plant_only, 10_000) * 1e6)  # 1 s: at zero torque the hand goes through the pad at 1.8 s
         r = simulate(sc.replace({"sim.engine": "python"}), args.controller)
@@ -141,6 +160,10 @@ def main(argv=None) -> int:
     out["closed_loop_over_bare"] = out["closed_loop_us"] / out["bare_us"]
     out["compiled_over_bare_nstep"] = out["closed_loop_compiled_us"] / out["bare_nstep_us"]
     out["python_over_bare_nstep"] = out["closed_loop_us"] / out["bare_nstep_us"]
+    if args.plugin:
+        out["plugin_compiled_over_bare_nstep"] = out["plugin_compiled_us"] / out["bare_nstep_us"]
+        out["plugin_python_over_bare_nstep"] = out["plugin_python_us"] / out["bare_nstep_us"]
+        out["plugin_call_cost"] = out["plugin_off_compiled_us"] / out["endob_compiled_us"]
     out["compiled_realtime_factor"] = sc.sim.duration / out["run_wall_compiled_s"]
     out["jit_load_s"] = compile_s
     out["plant_over_bare"] = out["plant_us"] / out["bare_us"]
@@ -178,6 +201,18 @@ def lossy_channel(sc, repeats: int, controller: str = "endob-applied") -> dict:
             "lossy_python_us": b["python"] * 1e6, "lossy_bare_nstep_us": min(b["bare_c"], b["bare_p"]) * 1e6,
             "lossy_compiled_over_bare_nstep": b["compiled"] / b["bare_c"],
             "lossy_python_over_bare_nstep": b["python"] / b["bare_p"]}
+
+
+def _example():
+    """scripts/compiled_plugin_example.py as a module (its factory takes tau_f)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent / "compiled_plugin_example.py"
+    spec = importlib.util.spec_from_file_location("compiled_plugin_example", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def against(tree: str, scenario: str, controller: str, repeats: int) -> dict:

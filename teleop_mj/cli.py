@@ -135,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--controllers", default=",".join(METHODS), metavar="A,B,...",
                       help=f"comma-separated controllers, built-in or your own (default {','.join(METHODS)})")
     sub.add_parser("scenarios", help="list the presets and every settable key with unit and default")
-    sub.add_parser("controllers", help="list every controller with one line on what it is, and installed plugins")
+    ctl = sub.add_parser("controllers", help="list every controller with one line on what it is and how it runs"
+                         " (compiled or Python), and installed plugins")
+    ctl.add_argument("specs", nargs="*", metavar="SPEC", help="your own controllers (file.py:factory) to list too")
     from teleop_mj.analysis import command as transparency_command
     from teleop_mj.analysis import margin as margin_command
     from teleop_mj.sweep import command as sweep_command
@@ -287,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             print(scenario_mod.describe())
             return EXIT_OK
         if args.command == "controllers":
-            print(registry.describe())
+            print(registry.describe(engine.form, tuple(args.specs)))
             return EXIT_OK
         _import_mujoco()
         from teleop_mj.analysis import command as transparency_command

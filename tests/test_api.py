@@ -200,7 +200,7 @@ def test_an_installed_plugin_is_found_by_its_entry_point(tmp_path, monkeypatch, 
     from teleop_mj.cli import main
 
     assert main(["controllers"]) == 0
-    assert "mine       my_plugin_pkg:factory" in capsys.readouterr().out
+    assert "mine       [plugin, Python] my_plugin_pkg:factory" in capsys.readouterr().out
     r = tm.simulate(SHORT, "mine")
     assert r.status == "ok" and r.network  # two site halves, over the (wire) channel
 

@@ -26,6 +26,23 @@ units, so that F v is the power entering the channel from that site, and ``step(
 applying the passivity controller's damping pc (impedance: F + pc v; admittance: v + pc F). Halves
 without one are refused (exit 2): TDPA is never silently skipped.
 
+A third form compiles: the factory returns a ``CompiledLaw(step, constants, state)``, a centralised law whose
+``step(c, x, m)`` numba can compile (module docstring of teleop_mj.engine.plugin_kernels, and
+scripts/compiled_plugin_example.py). It runs inside the compiled engine (a C function the kernels call),
+and on the Python engine as the step's Python function, with the same bits:
+
+* ``c``, the constants: a tuple or namedtuple of numbers (float, int, bool), nested as you like; read only;
+* ``x``, the state: a 1-d float64 array (``state`` is its initial value, restored by ``reset``), which the
+  step updates in place;
+* ``m``, a ``Reading`` (t, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e), the Measurement's fields;
+* it returns ``(tau_m, tau_s)`` or ``OUTPUTS``, ``(tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, saturated)``.
+
+Decorate the step with ``numba.njit`` or ``teleop_mj.laws.jitable`` (or leave it plain: it is compiled as
+it is), and its helpers likewise; the laws of teleop_mj.laws are at hand. It must not raise (a compiled
+step cannot): a non-finite torque ends the run as diverged on both engines. The compiled code is cached,
+keyed on the step's source files (teleop_mj.engine.plugin_kernels.key). A step numba cannot compile is
+refused before the run (exit 2) unless sim.engine = python.
+
 Optional attributes are logged when present: ``name``, ``u_P``, ``u_F``, ``d_P_hat``, ``d_F_hat``,
 ``saturated`` (otherwise 0). The loop clips nothing: limit your torques to teleop.tau_max yourself.
 A factory or controller that cannot be loaded, lacks a method or returns the wrong kind of thing is
@@ -35,14 +52,94 @@ or raises during the run stops it (ControllerError: status "failed", exit 4, par
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import math
 import sys
+from collections import namedtuple
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
 GROUP = "teleop_mj.controllers"
+
+
+# what a CompiledLaw's step reads (teleop_mj.control.controller.Measurement's fields) and returns
+Reading = namedtuple("Reading", ("t", "q_m", "dq_m", "q_s", "dq_s", "f_h", "f_e", "contact_h", "contact_e"))
+OUTPUTS = ("tau_m", "tau_s", "u_P", "u_F", "d_P_hat", "d_F_hat", "saturated")
+
+
+def outputs(r) -> tuple:
+    """A CompiledLaw step's return as the seven OUTPUTS: (tau_m, tau_s) gets zeros for the rest."""
+    if len(r) == 2:
+        return (r[0], r[1], 0.0, 0.0, 0.0, 0.0, 0.0)
+    return r
+
+
+def flatten(c) -> list[float]:
+    """The constants' numbers in order (depth first), as floats; ValueError naming what is not a number."""
+    out: list[float] = []
+
+    def walk(v, where):
+        if isinstance(v, tuple):
+            for i, item in enumerate(v):
+                walk(item, f"{where}.{v._fields[i]}" if hasattr(v, "_fields") else f"{where}[{i}]")
+        elif isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating)):
+            f = float(v)
+            if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and int(f) != v:
+                raise ValueError(f"constants{where} = {v} is an integer a float cannot hold exactly")
+            out.append(f)
+        else:
+            raise ValueError(f"constants{where} is a {type(v).__name__}: the constants hold only numbers (float,"
+                             " int, bool) in tuples or namedtuples")
+
+    walk(c, "")
+    return out
+
+
+class CompiledLaw:
+    """A user's centralised law in the compiled form (the module docstring): ``step(c, x, m)``, its constants
+    and its state's initial value. On the Python engine ``step(measurement)`` runs the step's Python function."""
+
+    def __init__(self, step, constants, state, *, name: str = ""):
+        self.step_fn = step
+        self.py_step = getattr(step, "py_func", step)  # a numba dispatcher's Python function
+        if not callable(self.py_step) or not hasattr(self.py_step, "__code__"):
+            raise ValueError(f"CompiledLaw: step is a {type(step).__name__}: give a function step(c, x, m)")
+        if not isinstance(constants, tuple):
+            raise ValueError(f"CompiledLaw: constants is a {type(constants).__name__}: give a tuple or namedtuple of"
+                             " numbers")
+        flatten(constants)  # ValueError naming a constant that is not a number
+        x0 = np.asarray(state, dtype=np.float64)
+        if x0.ndim != 1:
+            raise ValueError(f"CompiledLaw: state has shape {x0.shape}: give a 1-d array of floats")
+        self.constants, self.state0 = constants, x0.copy()
+        self.state = x0.copy()
+        self.name = name or self.py_step.__name__
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    @property
+    def file(self) -> str:
+        return self.py_step.__code__.co_filename
+
+    def reset(self) -> None:
+        self.state[:] = self.state0
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    def step(self, m) -> tuple[float, float]:
+        """The Python engine's step: the step's Python function on this Measurement."""
+        try:
+            r = outputs(self.py_step(self.constants, self.state, Reading(m.t, m.q_m, m.dq_m, m.q_s, m.dq_s, m.f_h,
+                                                                         m.f_e, m.contact_h, m.contact_e)))
+            tau_m, tau_s = float(r[0]), float(r[1])
+            self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = float(r[2]), float(r[3]), float(r[4]), float(r[5])
+            self.saturated = float(r[6])
+        except Exception as exc:  # the compiled form has no exceptions: on the Python engine they stop the run
+            raise ControllerError(m.t, f"controller {self.name!r}: step() of {self.file} raised"
+                                       f" {type(exc).__name__}: {exc}") from exc
+        return tau_m, tau_s
 
 
 class ControllerError(Exception):
@@ -80,7 +177,8 @@ def load_factory(spec: str):
         path = Path(where)
         if not path.is_file():
             raise ValueError(f"controller {spec!r}: no such file {where}")
-        mod_name = f"teleop_mj_user_{abs(hash(str(path.resolve())))}"
+        # a name stable across processes: numba's cache of a compiled plugin finds the module by it
+        mod_name = f"teleop_mj_user_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
         try:
             spec_ = importlib.util.spec_from_file_location(mod_name, path)
             module = importlib.util.module_from_spec(spec_)
@@ -118,6 +216,9 @@ def make(spec: str, scenario, *, l_m: float, l_s: float, dt: float):
             raise ValueError(f"controller {spec!r}: the factory returned a tuple of {len(made)}: return one"
                              " controller or two site halves (master, slave)")
         return tuple(CheckedHalf(spec, h, side) for h, side in zip(made, ("master", "slave")))
+    if isinstance(made, CompiledLaw):
+        made.spec = spec
+        return made
     return CheckedController(spec, made)
 
 

@@ -105,13 +105,20 @@ def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int =
     return TwoSites(master, slave, forward=forward, backward=backward, name=name)
 
 
-def describe() -> str:
-    """Every controller with one line on what it is (`teleop-mj controllers`)."""
+def describe(form=None, specs: tuple[str, ...] = ()) -> str:
+    """Every controller with one line on what it is (`teleop-mj controllers`); ``form(name)``, when given,
+    says how each runs (teleop_mj.engine.form); ``specs``: users' controllers to list too."""
+    def row(name: str, doc: str) -> str:
+        return f"  {name:<10} {f'[{form(name)}] ' if form else ''}{doc}"
+
     lines = ["Built-in controllers (--controller NAME):"]
-    lines += [f"  {name:<10} {doc}" for name, doc in CONTROLLERS.items()]
+    lines += [row(name, doc) for name, doc in CONTROLLERS.items()]
     found = plugins.installed()
     lines += ["", "Installed plugins (entry-point group teleop_mj.controllers):"]
-    lines += [f"  {n:<10} {ep.value}" for n, ep in found.items()] or ["  (none)"]
+    lines += [row(n, ep.value) for n, ep in found.items()] or ["  (none)"]
+    if specs:
+        lines += ["", "Named here:"] + [row(s, "") for s in specs]
     lines += ["", "Your own: --controller some.module:factory or --controller path/to/file.py:factory;",
-              "the factory's contract is in teleop_mj/control/plugins.py and the README (\"Your own controller\")."]
+              "the factory's contract (Python, or compiled: CompiledLaw) is in teleop_mj/control/plugins.py and the",
+              "README (\"Your own controller\")."]
     return "\n".join(lines)

@@ -44,9 +44,35 @@ def choose(scenario, controller, plant=None) -> tuple[str, str]:
 def check(name: str, scenario, *, seed: int = 0) -> None:
     """Refuse (ValueError) a controller that cannot run this scenario, before anything is simulated:
     an unknown name, a plugin that does not load or returns the wrong kind of thing, TDPA without ports,
-    sim.engine = compiled on a run it does not cover."""
+    sim.engine = compiled on a run it does not cover, a compiled plugin whose step numba cannot compile."""
     from teleop_mj.control.registry import build
     from teleop_mj.physics.geometry import L_M, L_S
 
-    build(name, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control, seed=seed)
-    choose(scenario, name)
+    made = build(name, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control, seed=seed)
+    if choose(scenario, name)[0] == "compiled":
+        from teleop_mj.control.plugins import CompiledLaw
+        from teleop_mj.engine import plugin_kernels
+
+        if isinstance(made, CompiledLaw):  # numba compiles it now: a step it cannot compile is refused here
+            plugin_kernels.compile(made)
+
+
+def form(name: str) -> str:
+    """How the controller ``name`` runs on the lift scenario (`teleop-mj controllers`): "built-in, compiled",
+    "built-in, Python only", "plugin, compiled" (a CompiledLaw), "plugin, Python", or why it cannot load."""
+    from teleop_mj.control.plugins import CompiledLaw
+    from teleop_mj.control.registry import CONTROLLERS, build
+    from teleop_mj.physics.geometry import L_M, L_S
+    from teleop_mj.scenario import preset
+
+    sc = preset("lift")
+    kind = "built-in" if name in CONTROLLERS else "plugin"
+    try:
+        made = build(name, sc, l_m=L_M, l_s=L_S, dt=sc.sim.dt * sc.sim.steps_per_control)
+        if kind == "plugin":
+            return f"plugin, {'compiled' if isinstance(made, CompiledLaw) else 'Python'}"
+        from teleop_mj.engine.compiled import uncovered
+
+        return f"built-in, {'Python only' if uncovered(sc, name, None) else 'compiled'}"
+    except (ValueError, ImportError) as exc:
+        return f"{kind}, cannot be loaded: {exc}"

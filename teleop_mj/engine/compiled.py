@@ -30,9 +30,11 @@ import types as pytypes
 import mujoco
 import numpy as np
 
-from teleop_mj.control.controller import BilateralTSM, Measurement
-from teleop_mj.control.sites import AppliedSite
+from teleop_mj.control.controller import Measurement
+from teleop_mj.control.plugins import CompiledLaw, flatten, is_spec
+from teleop_mj.control.sites import AppliedSite, TwoSites
 from teleop_mj.engine import kernels as K
+from teleop_mj.engine import plugin_kernels
 from teleop_mj.engine.step import (NOISE_BLOCK, WARNING_CHECK, Diverged, Sensors, channel_hint, check_state,
                                    check_warnings, next_row, run_result)
 from teleop_mj.laws.operator import Path
@@ -144,9 +146,14 @@ def uncovered(scenario, controller, plant) -> str:
 
     if K.numba is None:
         return "numba is not installed (pip install numba)"
-    if not isinstance(controller, str):
-        return "the controller is a Python object (a user's controller runs on the Python engine)"
-    if controller not in METHODS and controller not in SPLITS:
+    law = compiled_law(scenario, controller)
+    if law is None and not isinstance(controller, str):
+        return ("the controller is a Python object (a user's controller runs compiled only in the compiled form,"
+                " teleop_mj.control.plugins.CompiledLaw)")
+    if law is None and is_spec(controller):
+        return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw: the compiled form"
+                " is in teleop_mj/control/plugins.py)")
+    if law is None and controller not in METHODS and controller not in SPLITS:
         return (f"controller {controller!r} is not one of the paper's methods or their causal splits"
                 f" ({', '.join((*METHODS, *SPLITS))})")
     if plant is not None and plant.k != 0:
@@ -158,10 +165,25 @@ def uncovered(scenario, controller, plant) -> str:
     return ""
 
 
+def compiled_law(scenario, controller) -> CompiledLaw | None:
+    """The CompiledLaw that ``controller`` (an object or a controller's name) is or that its plugin's factory
+    makes, else None (a built-in's name, a Python controller)."""
+    if isinstance(controller, CompiledLaw):
+        return controller
+    if not isinstance(controller, str) or not is_spec(controller):
+        return None
+    from teleop_mj.control.plugins import make
+    from teleop_mj.physics.geometry import L_M, L_S
+
+    made = make(controller, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control)
+    return made if isinstance(made, CompiledLaw) else None
+
+
 # ------------------------------------------------------------------ the run
-def _params(scenario, plant, controller) -> np.ndarray:
+def _params(scenario, plant, controller, plugin=None) -> np.ndarray:
+    """P of a run; ``plugin``: a CompiledLaw's (compiled step, flat constants) when the controller is one."""
     sim = scenario.sim
-    two = not isinstance(controller, BilateralTSM)
+    two = isinstance(controller, TwoSites)
     law = controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
     P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
@@ -176,11 +198,14 @@ def _params(scenario, plant, controller) -> np.ndarray:
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    K.put(P, "LAW", law.constants)
-    for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
-        if obs is not None:
-            K.put(P, block, obs.spec)
-            K.put(P, gains, obs.L_w)
+    if plugin is not None:  # the addresses of the plugin's C function, its constants and its state
+        K.put(P, "PLUGIN", (plugin[0].address, plugin[1].ctypes.data, controller.state.ctypes.data))
+    else:
+        K.put(P, "LAW", law.constants)
+        for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
+            if obs is not None:
+                K.put(P, block, obs.spec)
+                K.put(P, gains, obs.L_w)
     if two:
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
@@ -198,15 +223,21 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
     N, L = sim.steps_per_control, sim.log_every
-    c = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
+    c = controller if isinstance(controller, CompiledLaw) else build(controller, scenario, l_m=plant.l_m,
+                                                                      l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     c.reset()
-    two = not isinstance(c, BilateralTSM)
+    two = isinstance(c, TwoSites)
     links = (c.forward, c.backward) if two else ()
     for link in links:  # the links' states carry the payload floats: the kernels run the law on them
         link.reset(floats=K.PAYLOAD)
     m, d = plant.model, plant.data
+    plugin = None
+    if isinstance(c, CompiledLaw):  # its C function, and its constants as flat floats (alive until the run ends)
+        fn, plugin_jit = plugin_kernels.compile(c)
+        plugin = (fn, np.array(flatten(c.constants) or [0.0]))
+        jit = {**jit, **plugin_jit}
 
-    P = _params(scenario, plant, c)
+    P = _params(scenario, plant, c, plugin)
     S = np.zeros(K.S_SIZE + K.RING_WIDTH * sim.compute_delay)  # the ring of sim.compute_delay at its end
     S[K.S_T], S[K.S_COS_PI_T] = plant.t, plant._cos_pi_t
     S[K.S_N_H:K.S_N_H + 3], S[K.S_N_E:K.S_N_E + 3] = plant.normal_h, plant.normal_e

@@ -24,6 +24,7 @@ from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import operator as operator_law
 from teleop_mj.laws import plant as plant_law
 from teleop_mj.laws import tsm as tsm_law
+from teleop_mj.engine import plugin_kernels
 
 try:
     import numba
@@ -92,7 +93,7 @@ _P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), 
                      ("CONTACT", N_CONTACT), ("GEOMETRY", N_GEOMETRY), ("PIVOT_M", N_PIVOT), ("PIVOT_S", N_PIVOT),
                      ("TERMS", N_TERMS), ("INERTIA", N_INERTIA), ("HAND", N_HAND), ("PATH", N_PATH),
                      ("NOISE_BLOCK", 1), ("LAW", N_LAW), ("OBS_P", N_SPEC), ("OBS_F", N_SPEC), ("LP", OBS_WIDTH),
-                     ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1))
+                     ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1), ("PLUGIN", plugin_kernels.WIDTH))
 P_DT, P_N, P_L, P_DECIM, P_NOISY, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "TWO"))
 P_APPLIED = _P["APPLIED"]  # the two sites are AppliedSite halves (the causal splits), else PaperSite
 P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH = (
@@ -100,6 +101,7 @@ P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH 
 P_NOISE_BLOCK = _P["NOISE_BLOCK"]
 P_LAW, P_OBS_P, P_OBS_F, P_LP, P_LF = (_P[k] for k in ("LAW", "OBS_P", "OBS_F", "LP", "LF"))
 P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
+P_PLUGIN = _P["PLUGIN"]  # a user's compiled law: its addresses (teleop_mj.engine.plugin_kernels), else zeros
 
 
 def put(P, block: str, values) -> None:
@@ -308,6 +310,10 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
         lim = P[P_LAW + LAW_TAU_MAX]
         sat = 1.0 if ((LS[0, LS_SAT] != 0.0 and abs(tau_m) >= lim) or (LS[1, LS_SAT] != 0.0 and abs(tau_s) >= lim)) \
             else 0.0
+    elif P[P_PLUGIN + plugin_kernels.FN] != 0.0:  # a user's compiled law: its logged outputs where law_step's go
+        tau_m, tau_s = plugin_kernels.step(P, P_PLUGIN, LS[0, LS_U_P:LS_SAT + 1], S[S_T], mq_m, mdq_m, mq_s, mdq_s,
+                                           mf_h, mf_e, c_h, c_e)
+        sat = LS[0, LS_SAT]
     else:
         tau_m, tau_s = law_step(P, LS[0], mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e, c_h, c_e, False)
         sat = LS[0, LS_SAT]
