@@ -5,9 +5,10 @@
 The form of teleop_mj.control.plugins.CompiledLaw: a ``step(c, x, m)`` numba compiles into the compiled
 engine (the same function runs on the Python engine, with the same bits). The law itself is teleop_mj's
 (teleop_mj.laws.tsm.step with the ENDOBs of teleop_mj.laws.observer); what this variant adds is a first-order
-low-pass filter on the two force sensors, y <- y + a (f - y) each control step, a = dt / (dt + tau_f)
-(``TAU_F``, or ``controller.tau_f`` ... here a module constant). With TAU_F = 0 the filter is off (a = 1) and
-the run is the built-in ``endob``'s, bit for bit (tests/test_compiled_plugin.py holds it so).
+low-pass filter on the two force sensors, y <- y + a (f - y) each control step, a = dt / (dt + tau_f),
+tau_f = TAU_F (or the factory's ``tau_f``). With tau_f = 0 the filter is off (a = 1) and the run is the
+built-in ``endob``'s, bit for bit (tests/test_compiled_plugin.py holds it so). At TAU_F = 0.5 ms it lifts
+the body as endob does; at 2 ms the lift preset diverges near 7 s (the filter's lag in the force loop).
 
 Copy this file and change ``step``: the state lives in the float array ``x`` (its layout below), the
 constants in the tuple ``c`` (any nesting of namedtuples of numbers).
@@ -23,7 +24,7 @@ from teleop_mj.laws import jitable
 from teleop_mj.laws import observer as obs
 from teleop_mj.laws import tsm
 
-TAU_F = 2e-3  # the force filter's time constant [s] (0: no filter, the paper's law)
+TAU_F = 5e-4  # the force filter's time constant [s] (0: no filter, the paper's law)
 
 W = obs.WIDTH
 # x: the force loop's flag, the position and force observers' (z, eps), the filtered forces
