@@ -176,3 +176,17 @@ def test_an_edited_plugin_reaches_both_engines_through_a_warm_cache(tmp_path):
     assert edited["key"] != warm["key"] and edited["plugin_jit"] == "compiled"
     assert edited["jit"] == "cached"  # the engine's own callback does not depend on the plugin
     assert edited["same"] and edited["tau_m"] == [0.0, 0.0]  # both engines run the new step, bit for bit
+
+
+HALVES = f"{ROOT}/scripts/compiled_halves_example.py:factory"
+
+
+@pytest.mark.parametrize("channel", [{}, {"channel.delay": 0.01}])
+def test_compiled_halves_on_the_python_engine_are_my_controller_bit_for_bit(channel):
+    """scripts/compiled_halves_example.py is scripts/my_controller.py's law in the compiled form: on the Python
+    engine, over a wire and over a channel, the same arrays (the network's too)."""
+    sc = preset("lift").replace({"sim.duration": 0.5, "sim.engine": "python", "sensors.f_noise": 0.05, **channel})
+    mine = simulate(sc, f"{ROOT}/scripts/my_controller.py:factory", seed=2)
+    halves = simulate(sc, HALVES, seed=2)
+    assert halves.network == mine.network and _same(halves, mine) == []
+    assert np.abs(halves.signals["tau_s"]).sum() > 0

@@ -142,6 +142,76 @@ class CompiledLaw:
         return tau_m, tau_s
 
 
+# what a CompiledHalf reads of its own site (teleop_mj.control.sites.LocalReading's fields)
+Local = namedtuple("Local", ("t", "q", "dq", "f", "contact"))
+REMOTE_MAX = 8  # the most floats a CompiledHalf sends (teleop_mj.laws.channel's PAYLOAD_MAX)
+
+
+def half_outputs(r) -> tuple:
+    """A CompiledHalf step's return as (tau, saturated): a lone torque has saturated 0."""
+    if isinstance(r, tuple):
+        return r[0], r[1]
+    return r, 0.0
+
+
+class CompiledHalf:
+    """One site's half in the compiled form (the module docstring): ``send(c, x, local) -> PAYLOAD floats`` and
+    ``step(c, x, local, remote, got) -> tau`` or ``(tau, saturated)``, its constants and its state's initial
+    value. ``local`` is a Local, ``remote`` the other half's latest payload received (zeros while ``got`` is
+    False: nothing received yet). On the Python engine its send(local) and step(local, remote) are those of a
+    site half (teleop_mj.control.sites), running the Python functions."""
+
+    def __init__(self, side: str, send, step, constants, state, payload: tuple[str, ...], *, name: str = ""):
+        if side not in ("master", "slave"):
+            raise ValueError(f"CompiledHalf side {side!r}: must be 'master' or 'slave'")
+        if not (isinstance(payload, tuple) and all(isinstance(p, str) for p in payload)
+                and 0 < len(payload) <= REMOTE_MAX):
+            raise ValueError(f"CompiledHalf ({side}): PAYLOAD {payload!r}: give a tuple of 1 to {REMOTE_MAX} names of"
+                             " what send() returns")
+        self.side, self.PAYLOAD = side, payload
+        self.law = CompiledLaw(step, constants, state, name=name)  # the constants' and state's checks and reset
+        self.send_fn, self.py_send = send, getattr(send, "py_func", send)
+        self.name = self.law.name
+        self.remote_zeros: tuple = ()
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    @property
+    def constants(self):
+        return self.law.constants
+
+    @property
+    def state(self):
+        return self.law.state
+
+    def reset(self) -> None:
+        self.law.reset()
+        self.saturated = 0.0
+
+    def send(self, local) -> tuple:
+        try:
+            out = tuple(float(v) for v in self.py_send(self.law.constants, self.law.state,
+                                                       Local(local.t, local.q, local.dq, local.f, local.contact)))
+        except Exception as exc:  # as CompiledLaw.step: on the Python engine an exception stops the run
+            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} send() of {self.law.file}"
+                                           f" raised {type(exc).__name__}: {exc}") from exc
+        if len(out) != len(self.PAYLOAD):
+            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} send() returned {len(out)} values,"
+                                           f" PAYLOAD names {len(self.PAYLOAD)}")
+        return out
+
+    def step(self, local, remote) -> float:
+        got = remote is not None
+        try:
+            tau, sat = half_outputs(self.law.py_step(self.law.constants, self.law.state,
+                                                     Local(local.t, local.q, local.dq, local.f, local.contact),
+                                                     tuple(remote) if got else self.remote_zeros, got))
+            tau, self.saturated = float(tau), 1.0 if sat else 0.0
+        except Exception as exc:
+            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} step() of {self.law.file}"
+                                           f" raised {type(exc).__name__}: {exc}") from exc
+        return tau
+
+
 class ControllerError(Exception):
     """A user's controller misbehaved during a run (the loop stops with status "failed")."""
 
@@ -215,6 +285,13 @@ def make(spec: str, scenario, *, l_m: float, l_s: float, dt: float):
         if len(made) != 2:
             raise ValueError(f"controller {spec!r}: the factory returned a tuple of {len(made)}: return one"
                              " controller or two site halves (master, slave)")
+        if all(isinstance(h, CompiledHalf) for h in made):  # the compiled form: as it is on both engines
+            master, slave = made
+            if (master.side, slave.side) != ("master", "slave"):
+                raise ValueError(f"controller {spec!r}: the factory returned halves of sides {master.side!r},"
+                                 f" {slave.side!r}: return (master, slave)")
+            master.remote_zeros, slave.remote_zeros = (0.0,) * len(slave.PAYLOAD), (0.0,) * len(master.PAYLOAD)
+            return made
         return tuple(CheckedHalf(spec, h, side) for h, side in zip(made, ("master", "slave")))
     if isinstance(made, CompiledLaw):
         made.spec = spec
@@ -328,7 +405,7 @@ def with_tdpa(spec: str, halves: tuple, *, period: float, a_max: float = 0.0) ->
 
     out = []
     for h in halves:
-        inner = h.inner
+        inner = getattr(h, "inner", h)  # a CompiledHalf is not wrapped (and declares no port)
         kind = getattr(inner, "PORT_KIND", None)
         missing = [n for n in ("port", "step") if not callable(getattr(inner, n, None))]
         if kind not in ("impedance", "admittance") or missing:

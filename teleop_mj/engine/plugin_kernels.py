@@ -22,12 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop_mj.control.plugins import OUTPUTS, Reading, outputs
+from teleop_mj.control.plugins import OUTPUTS, REMOTE_MAX, CompiledHalf, Local, Reading, half_outputs, outputs
 
-# P's PLUGIN block: the addresses of the compiled step, the flat constants and the state (0: no plugin)
+# P's PLUGIN block: the addresses of the compiled step, its flat constants and its state (0: no plugin); for
+# two CompiledHalf, the master's at MASTER, the slave's at SLAVE, and their payloads' lengths
 FN, CONSTANTS, STATE = 0, 1, 2
-WIDTH = 3
+MASTER, SLAVE, N_M, N_S = 0, 3, 6, 7
+WIDTH = 8
 N_READING, N_OUT = len(Reading._fields), len(OUTPUTS)
+# a half's C function reads (mode: 0 send, 1 step; Local's fields; got; the remote payload, REMOTE_MAX floats)
+# and writes its payload (send) or (tau, saturated) (step) into REMOTE_MAX floats
+HALF_SEND, HALF_STEP, HALF_GOT, HALF_REMOTE = 0.0, 1.0, 1 + len(Local._fields), 2 + len(Local._fields)
+N_HALF_IN = HALF_REMOTE + REMOTE_MAX
 
 try:
     import numba
@@ -42,29 +48,63 @@ try:
     njit = numba.njit(cache=True, error_model="numpy")
 
     @intrinsic
-    def call(typingctx, fn, c, x, m):
-        """fn(c, x, &m, &out) for the addresses fn, c, x (int64) and the measurement m (a tuple of
-        N_READING floats): the N_OUT outputs, through two stack buffers."""
-        if not (isinstance(m, types.UniTuple) and m.count == N_READING):
+    def call(typingctx, fn, c, x, m, n_out):
+        """fn(c, x, &m, &out) for the addresses fn, c, x (int64), the inputs m (a tuple of floats) and n_out (a
+        literal) outputs: the outputs' tuple, through two stack buffers."""
+        if not (isinstance(m, types.UniTuple) and m.dtype == types.float64 and isinstance(n_out, types.IntegerLiteral)):
             return None
-        out_t = types.UniTuple(types.float64, N_OUT)
+        n_in, count = m.count, n_out.literal_value
+        out_t = types.UniTuple(types.float64, count)
 
         def codegen(context, builder, signature, args):
             dbl = ir.DoubleType()
             fnty = ir.FunctionType(ir.VoidType(), [dbl.as_pointer()] * 4)
-            mbuf = cgutils.alloca_once(builder, ir.ArrayType(dbl, N_READING))
-            obuf = cgutils.alloca_once(builder, ir.ArrayType(dbl, N_OUT))
+            mbuf = cgutils.alloca_once(builder, ir.ArrayType(dbl, n_in))
+            obuf = cgutils.alloca_once(builder, ir.ArrayType(dbl, count))
             zero = ir.Constant(ir.IntType(32), 0)
-            for i in range(N_READING):
+            for i in range(n_in):
                 at = builder.gep(mbuf, [zero, ir.Constant(ir.IntType(32), i)])
                 builder.store(builder.extract_value(args[3], i), at)
             ptr = [builder.inttoptr(a, dbl.as_pointer()) for a in args[1:3]]
             builder.call(builder.inttoptr(args[0], fnty.as_pointer()),
                          [*ptr, builder.bitcast(mbuf, dbl.as_pointer()), builder.bitcast(obuf, dbl.as_pointer())])
-            vals = [builder.load(builder.gep(obuf, [zero, ir.Constant(ir.IntType(32), i)])) for i in range(N_OUT)]
+            vals = [builder.load(builder.gep(obuf, [zero, ir.Constant(ir.IntType(32), i)])) for i in range(count)]
             return context.make_tuple(builder, out_t, vals)
 
-        return out_t(types.int64, types.int64, types.int64, m), codegen
+        return out_t(types.int64, types.int64, types.int64, m, n_out), codegen
+
+    @intrinsic
+    def store(typingctx, ptr, tup, n):
+        """ptr[i] = float(tup[i]) for every item of a tuple of numbers (bools and ints cast as numba casts),
+        which must be n (a literal) long: a half's send() returns what its PAYLOAD names."""
+        if not isinstance(tup, types.BaseTuple) or not isinstance(n, types.IntegerLiteral):
+            return None
+        if len(tup) != n.literal_value:
+            raise numba.core.errors.TypingError(f"send() returns {len(tup)} values where its PAYLOAD names"
+                                                f" {n.literal_value}")
+
+        def codegen(context, builder, signature, args):
+            for i, ty in enumerate(signature.args[1].types):
+                v = context.cast(builder, builder.extract_value(args[1], i), ty, types.float64)
+                builder.store(v, builder.gep(args[0], [ir.Constant(ir.IntType(64), i)]))
+            return context.get_dummy_value()
+
+        return types.void(types.CPointer(types.float64), tup, n), codegen
+
+    @intrinsic
+    def load(typingctx, ptr, at, n):
+        """(ptr[at], ..., ptr[at + n - 1]), n a literal."""
+        if not isinstance(n, types.IntegerLiteral):
+            return None
+        tup = types.UniTuple(types.float64, n.literal_value)
+
+        def codegen(context, builder, signature, args):
+            start = context.cast(builder, args[1], signature.args[1], types.int64)
+            vals = [builder.load(builder.gep(args[0], [builder.add(start, ir.Constant(ir.IntType(64), i))]))
+                    for i in range(n.literal_value)]
+            return context.make_tuple(builder, tup, vals)
+
+        return tup(types.CPointer(types.float64), at, n), codegen
 
     @overload(outputs)
     def _outputs(r):  # numba: (tau_m, tau_s) or the seven OUTPUTS, told apart by the tuple's length when typing
@@ -79,8 +119,30 @@ try:
         """The user's compiled law on one measurement: (tau_m, tau_s); u_P, u_F, d_P_hat, d_F_hat and
         saturated into out[0:5]."""
         r = call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
-                 (t, q_m, dq_m, q_s, dq_s, f_h, f_e, 1.0 if contact_h else 0.0, 1.0 if contact_e else 0.0))
+                 (t, q_m, dq_m, q_s, dq_s, f_h, f_e, 1.0 if contact_h else 0.0, 1.0 if contact_e else 0.0), N_OUT)
         out[0], out[1], out[2], out[3], out[4] = r[2], r[3], r[4], r[5], r[6]
+        return r[0], r[1]
+
+    @overload(half_outputs)
+    def _half_outputs(r):  # numba: a torque, or (tau, saturated)
+        if isinstance(r, types.BaseTuple) and len(r) == 2:
+            return lambda r: (r[0], r[1])
+        if isinstance(r, (types.Float, types.Integer)):
+            return lambda r: (r, 0.0)
+        return None
+
+    @njit
+    def half_send(P, at, t, q, dq, f, contact):
+        """A CompiledHalf's send(): its payload, REMOTE_MAX floats (those past its PAYLOAD are 0)."""
+        z = 0.0
+        return call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
+                    (HALF_SEND, t, q, dq, f, 1.0 if contact else 0.0, z, z, z, z, z, z, z, z, z), REMOTE_MAX)
+
+    @njit
+    def half_step(P, at, t, q, dq, f, contact, remote, got):
+        """A CompiledHalf's step(): (tau, saturated) from its remote payload (REMOTE_MAX floats) and got."""
+        r = call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
+                 (HALF_STEP, t, q, dq, f, 1.0 if contact else 0.0, 1.0 if got else 0.0) + remote, 2)
         return r[0], r[1]
 except ImportError:  # without numba only the Python engine runs a CompiledLaw (its step's Python function)
     numba = None
@@ -119,6 +181,21 @@ def _wrapper(user_step, read, n_state):
         o = carray(o_ptr, N_OUT)
         o[0], o[1], o[2], o[3], o[4], o[5], o[6] = r[0], r[1], r[2], r[3], r[4], r[5], 1.0 if r[6] else 0.0
     return plugin
+
+
+def _half_wrapper(user_send, user_step, read, n_state, n_send, n_remote):
+    """The C function around a CompiledHalf's send and step (mode HALF_SEND or HALF_STEP in its input)."""
+    def half(c_ptr, x_ptr, i_ptr, o_ptr):
+        c = read(c_ptr)
+        x = carray(x_ptr, n_state)
+        local = Local(i_ptr[1], i_ptr[2], i_ptr[3], i_ptr[4], i_ptr[5] != 0.0)
+        if i_ptr[0] == HALF_SEND:
+            store(o_ptr, user_send(c, x, local), n_send)
+        else:
+            tau, sat = half_outputs(user_step(c, x, local, load(i_ptr, HALF_REMOTE, n_remote), i_ptr[HALF_GOT] != 0.0))
+            o_ptr[0] = tau
+            o_ptr[1] = 1.0 if sat else 0.0
+    return half
 
 
 # ------------------------------------------------------------------ the cache key: the plugin's sources
@@ -171,36 +248,50 @@ def _installed(f: str) -> bool:
     return "site-packages" in p and "teleop_mj" not in p or p.startswith(sys.base_prefix + "/lib")
 
 
-def key(law) -> str:
-    """sha256 (16 hex digits) of what the plugin's compiled code is made of: its step's sources (and theirs,
-    ``sources``), the engine's key (teleop_mj.engine.jitcache.KEY: the laws and the kernels), the step's
-    name, the constants' types and the state's length."""
+def _functions(plugin) -> tuple:
+    """The user's functions a plugin compiles: (step,) of a CompiledLaw, (send, step) of a CompiledHalf."""
+    if isinstance(plugin, CompiledHalf):
+        return plugin.send_fn, plugin.law.step_fn
+    return (plugin.step_fn,)
+
+
+def key(plugin) -> str:
+    """sha256 (16 hex digits) of what a plugin's compiled code is made of: its functions' sources (and theirs,
+    ``sources``), the engine's key (teleop_mj.engine.jitcache.KEY: the laws and the kernels), the functions'
+    names, the constants' types, the state's length and, for a half, the payloads' lengths."""
     h = hashlib.sha256(jitcache.KEY.encode())
-    for path in sources(law.py_step):
+    law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
+    fns = [getattr(f, "py_func", f) for f in _functions(plugin)]
+    for path in sorted({p for f in fns for p in sources(f)}):
         h.update(f"{path}\0".encode())
         h.update(path.read_bytes())
-    h.update(f"{law.py_step.__qualname__}\0{numba.typeof(law.constants)}\0"
-             f"{len(law.state)}".encode())
+    h.update(f"{[f.__qualname__ for f in fns]}\0{numba.typeof(law.constants)}\0{len(law.state)}".encode())
+    if isinstance(plugin, CompiledHalf):
+        h.update(f"\0half {len(plugin.PAYLOAD)} {len(plugin.remote_zeros)}".encode())
     return h.hexdigest()[:16]
 
 
 _COMPILED: dict = {}
 
 
-def compile(law):
-    """(the compiled step of a CompiledLaw, {"plugin_jit": "compiled" | "cached" | "loaded", "plugin_key": key,
+def compile(plugin):
+    """(the C function of a CompiledLaw or a CompiledHalf, {"plugin_jit": "compiled" | "cached" | "loaded", "plugin_key": key,
     "plugin_compile_s": seconds to compile or load it}), memoised in the process; ValueError (one line naming the plugin's file and what to fix) when numba
     cannot compile it."""
     from numba.core import caching, errors
     from numba.core.ccallback import CFunc
 
     t0 = time.perf_counter()
-    k = key(law)
+    k = key(plugin)
     if k in _COMPILED:
         return _COMPILED[k], {"plugin_jit": "loaded", "plugin_key": k, "plugin_compile_s": 0.0}
-    ty = numba.typeof(law.constants)
-    dispatcher = law.step_fn if hasattr(law.step_fn, "py_func") else numba.njit(error_model="numpy")(law.step_fn)
-    fn = _wrapper(dispatcher, _constants_reader(ty), len(law.state))
+    law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
+    read = _constants_reader(numba.typeof(law.constants))
+    jitted = [f if hasattr(f, "py_func") else numba.njit(error_model="numpy")(f) for f in _functions(plugin)]
+    if isinstance(plugin, CompiledHalf):
+        fn = _half_wrapper(*jitted, read, len(law.state), len(plugin.PAYLOAD), len(plugin.remote_zeros))
+    else:
+        fn = _wrapper(*jitted, read, len(law.state))
 
     class PluginCache(caching.FunctionCache):
         """numba's cache of this plugin's C function: its own files, named and keyed by ``key``."""
@@ -225,18 +316,19 @@ def compile(law):
     try:
         cf.compile()
     except errors.NumbaError as exc:
-        raise ValueError(compile_error(law, exc)) from exc
+        raise ValueError(compile_error(plugin, exc)) from exc
     _COMPILED[k] = cf
     return cf, {"plugin_jit": "cached" if cf.cache_hits else "compiled", "plugin_key": k,
                 "plugin_compile_s": time.perf_counter() - t0}
 
 
-def compile_error(law, exc) -> str:
-    """One line: which plugin's step numba cannot compile, where, why, and what to do."""
+def compile_error(plugin, exc) -> str:
+    """One line: which plugin's functions numba cannot compile, where, why, and what to do."""
     import re
 
     text = str(exc)
-    file = inspect.getsourcefile(law.py_step)
+    fns = [getattr(f, "py_func", f) for f in _functions(plugin)]
+    file = inspect.getsourcefile(fns[-1])
     where = ""
     for m in re.finditer(r'File "([^"]+)", line (\d+)', text):
         if Path(m.group(1)).resolve() == Path(file).resolve():
@@ -247,6 +339,7 @@ def compile_error(law, exc) -> str:
     why = type(exc).__name__ if at is None else lines[at]
     if at is not None and why.endswith("signature:") and at + 1 < len(lines):  # numba's ">>> f(types)" next
         why = f"{why} {lines[at + 1].lstrip('> ')}"
-    return (f"compiled plugin {file}{where}: numba cannot compile {law.py_step.__qualname__}(): {why[:300]}; write the"
-            " step with floats, tuples and the float state array only (no Python objects; helpers decorated with"
-            " teleop_mj.laws.jitable or numba.njit), or run it on the Python engine (--set sim.engine=python)")
+    names = " / ".join(f"{f.__qualname__}()" for f in fns)
+    return (f"compiled plugin {file}{where}: numba cannot compile {names}: {why[:300]}; write it with floats, tuples"
+            " and the float state array only (no Python objects; helpers decorated with teleop_mj.laws.jitable or"
+            " numba.njit), or run it on the Python engine (--set sim.engine=python)")
