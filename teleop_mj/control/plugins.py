@@ -188,16 +188,8 @@ class CompiledHalf:
         self.saturated = 0.0
 
     def send(self, local) -> tuple:
-        try:
-            out = tuple(float(v) for v in self.py_send(self.law.constants, self.law.state,
-                                                       Local(local.t, local.q, local.dq, local.f, local.contact)))
-        except Exception as exc:  # as CompiledLaw.step: on the Python engine an exception stops the run
-            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} send() of {self.law.file}"
-                                           f" raised {type(exc).__name__}: {exc}") from exc
-        if len(out) != len(self.PAYLOAD):
-            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} send() returned {len(out)} values,"
-                                           f" PAYLOAD names {len(self.PAYLOAD)}")
-        return out
+        return checked_payload(self.name, self.side, local.t, len(self.PAYLOAD), lambda: self.py_send(
+            self.law.constants, self.law.state, Local(local.t, local.q, local.dq, local.f, local.contact)))
 
     def step(self, local, remote) -> float:
         got = remote is not None
@@ -348,6 +340,17 @@ def _two_floats(out):
     return (a, b) if math.isfinite(a) and math.isfinite(b) else None
 
 
+def checked_payload(name: str, side: str, t: float, n: int, send) -> tuple:
+    """A half's ``send()`` as n floats, else ControllerError naming the controller and the side (it stops the run)."""
+    try:
+        out = tuple(float(x) for x in send())
+    except Exception as exc:
+        raise ControllerError(t, f"controller {name!r}: {side} send() failed: {type(exc).__name__}: {exc}") from exc
+    if len(out) != n:
+        raise ControllerError(t, f"controller {name!r}: {side} send() returned {len(out)} values, PAYLOAD names {n}")
+    return out
+
+
 class CheckedHalf:
     """A user's site half (teleop_mj.control.sites), its payloads and torques checked."""
 
@@ -367,15 +370,7 @@ class CheckedHalf:
         self.inner.reset()
 
     def send(self, local) -> tuple:
-        try:
-            out = tuple(float(x) for x in self.inner.send(local))
-        except Exception as exc:
-            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() failed:"
-                                           f" {type(exc).__name__}: {exc}") from exc
-        if len(out) != len(self.PAYLOAD):
-            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() returned {len(out)} values,"
-                                           f" PAYLOAD names {len(self.PAYLOAD)}")
-        return out
+        return checked_payload(self.spec, self.side, local.t, len(self.PAYLOAD), lambda: self.inner.send(local))
 
     def step(self, local, remote) -> float:
         return self.checked_step(local, remote)
