@@ -181,12 +181,29 @@ def test_an_edited_plugin_reaches_both_engines_through_a_warm_cache(tmp_path):
 HALVES = f"{ROOT}/scripts/compiled_halves_example.py:factory"
 
 
-@pytest.mark.parametrize("channel", [{}, {"channel.delay": 0.01}])
-def test_compiled_halves_on_the_python_engine_are_my_controller_bit_for_bit(channel):
-    """scripts/compiled_halves_example.py is scripts/my_controller.py's law in the compiled form: on the Python
-    engine, over a wire and over a channel, the same arrays (the network's too)."""
-    sc = preset("lift").replace({"sim.duration": 0.5, "sim.engine": "python", "sensors.f_noise": 0.05, **channel})
-    mine = simulate(sc, f"{ROOT}/scripts/my_controller.py:factory", seed=2)
-    halves = simulate(sc, HALVES, seed=2)
-    assert halves.network == mine.network and _same(halves, mine) == []
-    assert np.abs(halves.signals["tau_s"]).sum() > 0
+@pytest.mark.parametrize("channel", [{}, {"channel.delay": 0.01},
+                                     {"channel.delay": 0.02, "channel.jitter": 0.005, "channel.loss": 0.02,
+                                      "channel.rate_hz": 500}])
+def test_compiled_halves_run_over_the_channel_as_my_controller_bit_for_bit(channel):
+    """scripts/compiled_halves_example.py is scripts/my_controller.py's law in the compiled form: compiled, and on
+    the Python engine, over a wire, a delay, and jitter with loss at a reduced packet rate, the same arrays as
+    my_controller.py on the Python engine (the network's signals and the channel's counts too)."""
+    sc = preset("lift").replace({"sim.duration": 0.5, "sensors.f_noise": 0.05, **channel})
+    mine = simulate(sc.replace({"sim.engine": "python"}), f"{ROOT}/scripts/my_controller.py:factory", seed=2)
+    python = simulate(sc.replace({"sim.engine": "python"}), HALVES, seed=2)
+    compiled = simulate(sc, HALVES, seed=2)
+    assert compiled.engine["name"] == "compiled" and "plugin_key" in compiled.engine
+    for r in (python, compiled):
+        assert r.network == mine.network and _same(r, mine) == [] and r.channel == mine.channel
+    assert np.abs(compiled.signals["tau_s"]).sum() > 0
+
+
+def test_a_half_whose_send_does_not_match_its_payload_is_refused_in_one_line(tmp_path, capsys):
+    f = tmp_path / "halves.py"
+    f.write_text(open(ROOT / "scripts" / "compiled_halves_example.py").read().replace(
+        "    return local.q, local.dq\n", "    return local.q, local.dq, local.f\n"))
+    code = main(["run", "--controller", f"{f}:factory", "--out", str(tmp_path / "r"), "--duration", "0.05",
+                 "--quiet", "--no-video", "--no-rerun", "--no-figures"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert f"compiled plugin {f}: the master half's send_master() returns 3 values where its PAYLOAD names 2" in err

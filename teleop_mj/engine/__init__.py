@@ -50,17 +50,18 @@ def check(name: str, scenario, *, seed: int = 0) -> None:
 
     made = build(name, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control, seed=seed)
     if choose(scenario, name)[0] == "compiled":
-        from teleop_mj.control.plugins import CompiledLaw
         from teleop_mj.engine import plugin_kernels
+        from teleop_mj.engine.compiled import compiled_parts
 
-        if isinstance(made, CompiledLaw):  # numba compiles it now: a step it cannot compile is refused here
-            plugin_kernels.compile(made)
+        for part in compiled_parts(made):  # numba compiles a user's now: what it cannot compile is refused here
+            plugin_kernels.compile(part)
 
 
 def form(name: str) -> str:
     """How the controller ``name`` runs on the lift scenario (`teleop-mj controllers`): "built-in, compiled",
-    "built-in, Python only", "plugin, compiled" (a CompiledLaw), "plugin, Python", or why it cannot load."""
-    from teleop_mj.control.plugins import CompiledLaw
+    "built-in, Python only", "plugin, compiled" (a CompiledLaw or CompiledHalf pair), "plugin, Python", or why it
+    cannot load."""
+    from teleop_mj.control.plugins import CompiledHalf, CompiledLaw
     from teleop_mj.control.registry import CONTROLLERS, build
     from teleop_mj.physics.geometry import L_M, L_S
     from teleop_mj.scenario import preset
@@ -70,7 +71,8 @@ def form(name: str) -> str:
     try:
         made = build(name, sc, l_m=L_M, l_s=L_S, dt=sc.sim.dt * sc.sim.steps_per_control)
         if kind == "plugin":
-            return f"plugin, {'compiled' if isinstance(made, CompiledLaw) else 'Python'}"
+            compiled = isinstance(made, CompiledLaw) or isinstance(getattr(made, "master", None), CompiledHalf)
+            return f"plugin, {'compiled' if compiled else 'Python'}"
         from teleop_mj.engine.compiled import uncovered
 
         return f"built-in, {'Python only' if uncovered(sc, name, None) else 'compiled'}"

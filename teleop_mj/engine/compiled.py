@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from teleop_mj.control.controller import Measurement
-from teleop_mj.control.plugins import CompiledLaw, flatten, is_spec
+from teleop_mj.control.plugins import REMOTE_MAX, CompiledHalf, CompiledLaw, flatten, is_spec
 from teleop_mj.control.sites import AppliedSite, TwoSites
 from teleop_mj.engine import kernels as K
 from teleop_mj.engine import plugin_kernels
@@ -151,8 +151,8 @@ def uncovered(scenario, controller, plant) -> str:
         return ("the controller is a Python object (a user's controller runs compiled only in the compiled form,"
                 " teleop_mj.control.plugins.CompiledLaw)")
     if law is None and is_spec(controller):
-        return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw: the compiled form"
-                " is in teleop_mj/control/plugins.py)")
+        return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw or CompiledHalf"
+                " pair: the compiled form is in teleop_mj/control/plugins.py)")
     if law is None and controller not in METHODS and controller not in SPLITS:
         return (f"controller {controller!r} is not one of the paper's methods or their causal splits"
                 f" ({', '.join((*METHODS, *SPLITS))})")
@@ -165,9 +165,10 @@ def uncovered(scenario, controller, plant) -> str:
     return ""
 
 
-def compiled_law(scenario, controller) -> CompiledLaw | None:
+def compiled_law(scenario, controller):
     """The CompiledLaw that ``controller`` (an object or a controller's name) is or that its plugin's factory
-    makes, else None (a built-in's name, a Python controller)."""
+    makes, or the (master, slave) CompiledHalf pair it makes, else None (a built-in's name, a Python
+    controller)."""
     if isinstance(controller, CompiledLaw):
         return controller
     if not isinstance(controller, str) or not is_spec(controller):
@@ -176,12 +177,25 @@ def compiled_law(scenario, controller) -> CompiledLaw | None:
     from teleop_mj.physics.geometry import L_M, L_S
 
     made = make(controller, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control)
-    return made if isinstance(made, CompiledLaw) else None
+    if isinstance(made, CompiledLaw) or (isinstance(made, tuple) and isinstance(made[0], CompiledHalf)):
+        return made
+    return None
+
+
+def compiled_parts(c) -> list:
+    """What a run of a user's compiled controller ``c`` compiles: [the CompiledLaw], [its two CompiledHalf],
+    or [] (a built-in)."""
+    if isinstance(c, CompiledLaw):
+        return [c]
+    if isinstance(c, TwoSites) and isinstance(c.master, CompiledHalf):
+        return [c.master, c.slave]
+    return []
 
 
 # ------------------------------------------------------------------ the run
-def _params(scenario, plant, controller, plugin=None) -> np.ndarray:
-    """P of a run; ``plugin``: a CompiledLaw's (compiled step, flat constants) when the controller is one."""
+def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
+    """P of a run; ``plugin``: for a user's compiled controller, (C function, flat constants, state) of its
+    CompiledLaw or of each of its CompiledHalf (teleop_mj.engine.plugin_kernels)."""
     sim = scenario.sim
     two = isinstance(controller, TwoSites)
     law = controller.master.law if two else controller
@@ -198,8 +212,14 @@ def _params(scenario, plant, controller, plugin=None) -> np.ndarray:
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    if plugin is not None:  # the addresses of the plugin's C function, its constants and its state
-        K.put(P, "PLUGIN", (plugin[0].address, plugin[1].ctypes.data, controller.state.ctypes.data))
+    if plugin:  # the addresses of the plugin's C functions, their constants and states; the halves' payloads
+        PK = plugin_kernels
+        at = K.P_PLUGIN
+        for part, (fn, flat, state) in zip((PK.MASTER, PK.SLAVE), plugin):
+            P[at + part + PK.FN], P[at + part + PK.CONSTANTS], P[at + part + PK.STATE] = (
+                fn.address, flat.ctypes.data, state.ctypes.data)
+        if two:
+            P[at + PK.N_M], P[at + PK.N_S] = len(controller.master.PAYLOAD), len(controller.slave.PAYLOAD)
     else:
         K.put(P, "LAW", law.constants)
         for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
@@ -227,14 +247,15 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                                                                       l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     c.reset()
     two = isinstance(c, TwoSites)
+    parts = compiled_parts(c)
     links = (c.forward, c.backward) if two else ()
     for link in links:  # the links' states carry the payload floats: the kernels run the law on them
-        link.reset(floats=K.PAYLOAD)
+        link.reset(floats=REMOTE_MAX if parts else K.PAYLOAD)
     m, d = plant.model, plant.data
-    plugin = None
-    if isinstance(c, CompiledLaw):  # its C function, and its constants as flat floats (alive until the run ends)
-        fn, plugin_jit = plugin_kernels.compile(c)
-        plugin = (fn, np.array(flatten(c.constants) or [0.0]))
+    plugin = []  # each part's C function, constants as flat floats and state (alive until the run ends)
+    for part in parts:
+        fn, plugin_jit = plugin_kernels.compile(part)
+        plugin.append((fn, np.array(flatten(part.constants) or [0.0]), part.state))
         jit = {**jit, **plugin_jit}
 
     P = _params(scenario, plant, c, plugin)
@@ -248,7 +269,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = K.net_width(P[K.P_APPLIED] != 0.0)
+    net_width = plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two else K.net_width(P[K.P_APPLIED] != 0.0)
     assert not two or net_width == len(c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0

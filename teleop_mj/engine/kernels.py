@@ -288,7 +288,12 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
     have_m = have_s = False
     applied = P[P_APPLIED] != 0.0
     rq_s = rdq_s = rf_e = rc_e = rt_s = rq_m = rdq_m = rf_h = rc_h = rt_m = 0.0
-    if two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
+    halves = two and P[P_PLUGIN + plugin_kernels.FN] != 0.0  # a user's compiled halves (plugin_kernels.halves)
+    if halves:
+        tau_m, tau_s, sat = plugin_kernels.halves(P, P_PLUGIN, RF, RB, j, S[S_T], mq_m, mdq_m, mf_h, c_h, mq_s, mdq_s,
+                                                  mf_e, c_e)
+        have_m, have_s = channel_law.held_step(RB) >= 0, channel_law.held_step(RF) >= 0
+    elif two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
         # each packet also carries the torque its site applied at the previous step (AppliedSite.send)
         channel_law.push(RF, j, (mq_m, mdq_m, mf_h, 1.0 if c_h else 0.0, prev_m))
         channel_law.push(RB, j, (mq_s, mdq_s, mf_e, 1.0 if c_e else 0.0, prev_s))
@@ -343,16 +348,19 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             LOG[at + i] = vals[i]
         if two:
             npay = PAYLOAD if applied else PAYLOAD - 1
-            at = row * (6 + 2 * npay)
+            at = row * (plugin_kernels.net_width(P, P_PLUGIN) if halves else 6 + 2 * npay)
             period, nan = P[P_PERIOD], math.nan
             NET[at] = float(channel_law.age_steps(RB, j)) * period if have_m else nan
             NET[at + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
             NET[at + 2], NET[at + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
             NET[at + 4], NET[at + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
-            rx = (rq_s, rdq_s, rf_e, rc_e, rt_s, rq_m, rdq_m, rf_h, rc_h, rt_m)
-            for i in range(2 * npay):
-                k = i if i < npay else i - npay + PAYLOAD  # the first npay of each site's payload
-                NET[at + 6 + i] = rx[k] if (have_m if i < npay else have_s) else nan
+            if halves:
+                plugin_kernels.log_rx(P, P_PLUGIN, NET, at + 6, RF, RB, have_m, have_s)
+            else:
+                rx = (rq_s, rdq_s, rf_e, rc_e, rt_s, rq_m, rdq_m, rf_h, rc_h, rt_m)
+                for i in range(2 * npay):
+                    k = i if i < npay else i - npay + PAYLOAD  # the first npay of each site's payload
+                    NET[at + 6 + i] = rx[k] if (have_m if i < npay else have_s) else nan
         S[S_ROWS] = row + 1
         S[S_OPEN] = 1.0 if decim else 0.0
     return True

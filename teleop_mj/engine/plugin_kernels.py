@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import math
 import sys
 import time
 import types as pytypes
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj.control.plugins import OUTPUTS, REMOTE_MAX, CompiledHalf, Local, Reading, half_outputs, outputs
+from teleop_mj.laws import channel as channel_law
 
 # P's PLUGIN block: the addresses of the compiled step, its flat constants and its state (0: no plugin); for
 # two CompiledHalf, the master's at MASTER, the slave's at SLAVE, and their payloads' lengths
@@ -34,6 +36,7 @@ N_READING, N_OUT = len(Reading._fields), len(OUTPUTS)
 # and writes its payload (send) or (tau, saturated) (step) into REMOTE_MAX floats
 HALF_SEND, HALF_STEP, HALF_GOT, HALF_REMOTE = 0.0, 1.0, 1 + len(Local._fields), 2 + len(Local._fields)
 N_HALF_IN = HALF_REMOTE + REMOTE_MAX
+assert REMOTE_MAX == channel_law.PAYLOAD_MAX == 8  # held() reads 8 floats
 
 try:
     import numba
@@ -79,9 +82,8 @@ try:
         which must be n (a literal) long: a half's send() returns what its PAYLOAD names."""
         if not isinstance(tup, types.BaseTuple) or not isinstance(n, types.IntegerLiteral):
             return None
-        if len(tup) != n.literal_value:
-            raise numba.core.errors.TypingError(f"send() returns {len(tup)} values where its PAYLOAD names"
-                                                f" {n.literal_value}")
+        if len(tup) != n.literal_value:  # compile() names the mismatch first
+            return None
 
         def codegen(context, builder, signature, args):
             for i, ty in enumerate(signature.args[1].types):
@@ -144,6 +146,38 @@ try:
         r = call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
                  (HALF_STEP, t, q, dq, f, 1.0 if contact else 0.0, 1.0 if got else 0.0) + remote, 2)
         return r[0], r[1]
+    @njit
+    def held(L):
+        """The payload a link holds (teleop_mj.laws.channel), REMOTE_MAX floats (zeros before the first)."""
+        h = channel_law.HELD
+        return L[h], L[h + 1], L[h + 2], L[h + 3], L[h + 4], L[h + 5], L[h + 6], L[h + 7]
+
+    @njit
+    def halves(P, at, RF, RB, j, t, q_m, dq_m, f_h, c_h, q_s, dq_s, f_e, c_e):
+        """TwoSites.step on two CompiledHalf: each sends, the links carry (RF master -> slave, RB back), each
+        steps on what it holds: (tau_m, tau_s, saturated)."""
+        channel_law.push(RF, j, half_send(P, at + MASTER, t, q_m, dq_m, f_h, c_h))
+        channel_law.push(RB, j, half_send(P, at + SLAVE, t, q_s, dq_s, f_e, c_e))
+        channel_law.pull(RB, j)
+        channel_law.pull(RF, j)
+        tau_m, sat_m = half_step(P, at + MASTER, t, q_m, dq_m, f_h, c_h, held(RB), channel_law.held_step(RB) >= 0)
+        tau_s, sat_s = half_step(P, at + SLAVE, t, q_s, dq_s, f_e, c_e, held(RF), channel_law.held_step(RF) >= 0)
+        return tau_m, tau_s, 1.0 if (sat_m != 0.0 or sat_s != 0.0) else 0.0
+
+    @njit
+    def net_width(P, at):
+        """len(TwoSites.NETWORK_COLUMNS) of two CompiledHalf: 6 + both payloads."""
+        return 6 + int(P[at + N_M]) + int(P[at + N_S])
+
+    @njit
+    def log_rx(P, at, NET, row, RF, RB, have_m, have_s):
+        """The remote payloads as received into NET[row:] (TwoSites.network_row): the slave's (at the master),
+        then the master's (at the slave); nan before the first."""
+        n_m, n_s, h = int(P[at + N_M]), int(P[at + N_S]), channel_law.HELD
+        for i in range(n_s):
+            NET[row + i] = RB[h + i] if have_m else math.nan
+        for i in range(n_m):
+            NET[row + n_s + i] = RF[h + i] if have_s else math.nan
 except ImportError:  # without numba only the Python engine runs a CompiledLaw (its step's Python function)
     numba = None
 
@@ -289,7 +323,20 @@ def compile(plugin):
     read = _constants_reader(numba.typeof(law.constants))
     jitted = [f if hasattr(f, "py_func") else numba.njit(error_model="numpy")(f) for f in _functions(plugin)]
     if isinstance(plugin, CompiledHalf):
-        fn = _half_wrapper(*jitted, read, len(law.state), len(plugin.PAYLOAD), len(plugin.remote_zeros))
+        n = len(plugin.PAYLOAD)
+        try:  # what send() returns, typed as the C function will call it: PAYLOAD's length, else a clear line
+            args = (numba.typeof(law.constants), types.Array(types.float64, 1, "C"),
+                    numba.typeof(Local(0.0, 0.0, 0.0, 0.0, False)))
+            jitted[0].compile(args)
+            out = jitted[0].overloads[args].signature.return_type
+        except errors.NumbaError as exc:
+            raise ValueError(compile_error(plugin, exc)) from exc
+        if not isinstance(out, types.BaseTuple) or len(out) != n:
+            got = f"{len(out)} values" if isinstance(out, types.BaseTuple) else f"a {out}"
+            raise ValueError(f"compiled plugin {law.file}: the {plugin.side} half's"
+                             f" {getattr(plugin.send_fn, '__qualname__', 'send')}() returns {got} where its PAYLOAD"
+                             f" names {n} ({', '.join(plugin.PAYLOAD)}): return a tuple of {n} numbers")
+        fn = _half_wrapper(*jitted, read, len(law.state), n, len(plugin.remote_zeros))
     else:
         fn = _wrapper(*jitted, read, len(law.state))
 
