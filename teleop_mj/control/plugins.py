@@ -37,6 +37,11 @@ and on the Python engine as the step's Python function, with the same bits:
 * ``m``, a ``Reading`` (t, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e), the Measurement's fields;
 * it returns ``(tau_m, tau_s)`` or ``OUTPUTS``, ``(tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, saturated)``.
 
+Two compiled site halves, ``(CompiledHalf("master", send, step, constants, state, payload), CompiledHalf("slave",
+...))``, run over the channel in the compiled engine: ``send(c, x, local) -> payload`` and ``step(c, x,
+local, remote, got) -> tau`` or ``(tau, saturated)`` (``local`` a Local, ``remote`` the other half's payload as
+last received, zeros while ``got`` is False); docs/plugins.md.
+
 Decorate the step with ``numba.njit`` or ``teleop_mj.laws.jitable`` (or leave it plain: it is compiled as
 it is), and its helpers likewise; the laws of teleop_mj.laws are at hand. It must not raise (a compiled
 step cannot): a non-finite torque ends the run as diverged on both engines. The compiled code is cached,

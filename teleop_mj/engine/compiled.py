@@ -32,9 +32,9 @@ import numpy as np
 
 from teleop_mj.control.controller import Measurement
 from teleop_mj.control.plugins import REMOTE_MAX, CompiledHalf, CompiledLaw, flatten, is_spec
-from teleop_mj.control.sites import AppliedSite, TwoSites
+from teleop_mj.control.sites import AppliedSite, PaperSite, TwoSites
 from teleop_mj.engine import kernels as K
-from teleop_mj.engine import plugin_kernels
+from teleop_mj.engine import plugin_kernels, site_kernels
 from teleop_mj.engine.step import (NOISE_BLOCK, WARNING_CHECK, Diverged, Sensors, channel_hint, check_state,
                                    check_warnings, next_row, run_result)
 from teleop_mj.laws.operator import Path
@@ -141,6 +141,7 @@ def _callback_shielded():
 # ------------------------------------------------------------------ what the engine covers
 def uncovered(scenario, controller, plant) -> str:
     """Why the compiled engine cannot run this, or "" when it can."""
+    from teleop_mj.control.architectures import ARCHITECTURES
     from teleop_mj.control.controller import METHODS
     from teleop_mj.control.sites import SPLITS
 
@@ -153,15 +154,13 @@ def uncovered(scenario, controller, plant) -> str:
     if law is None and is_spec(controller):
         return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw or CompiledHalf"
                 " pair: the compiled form is in teleop_mj/control/plugins.py)")
-    if law is None and controller not in METHODS and controller not in SPLITS:
-        return (f"controller {controller!r} is not one of the paper's methods or their causal splits"
-                f" ({', '.join((*METHODS, *SPLITS))})")
+    if law is None and controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
+        return (f"controller {controller!r} is not a built-in controller"
+                f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
     if plant is not None and plant.k != 0:
         return "the plant passed in has already advanced"
     if scenario.operator.excitation != "none":
         return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
-    if scenario.passivity.tdpa:
-        return "passivity.tdpa = true"
     return ""
 
 
@@ -198,7 +197,9 @@ def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
     CompiledLaw or of each of its CompiledHalf (teleop_mj.engine.plugin_kernels)."""
     sim = scenario.sim
     two = isinstance(controller, TwoSites)
-    law = controller.master.law if two else controller
+    # a classic architecture's TDPA-wrapped halves (not the paper's sites, not a user's compiled halves)
+    arch = two and not plugin and not isinstance(controller.master, PaperSite)
+    law = None if (arch or plugin) else controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
     P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
@@ -220,6 +221,9 @@ def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
                 fn.address, flat.ctypes.data, state.ctypes.data)
         if two:
             P[at + PK.N_M], P[at + PK.N_S] = len(controller.master.PAYLOAD), len(controller.slave.PAYLOAD)
+    elif arch:
+        site_kernels.put(P, K.P_SITE_M, controller.master)
+        site_kernels.put(P, K.P_SITE_S, controller.slave)
     else:
         K.put(P, "LAW", law.constants)
         for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
@@ -269,7 +273,9 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two else K.net_width(P[K.P_APPLIED] != 0.0)
+    net_width = (plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two
+                 else site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
+                 else K.net_width(P[K.P_APPLIED] != 0.0))
     assert not two or net_width == len(c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj.control.plugins import OUTPUTS, REMOTE_MAX, CompiledHalf, Local, Reading, half_outputs, outputs
+from teleop_mj.engine import jitcache
+from teleop_mj.engine.jit import njit, numba
 from teleop_mj.laws import channel as channel_law
 
 # P's PLUGIN block: the addresses of the compiled step, its flat constants and its state (0: no plugin); for
@@ -38,17 +40,11 @@ HALF_SEND, HALF_STEP, HALF_GOT, HALF_REMOTE = 0.0, 1.0, 1 + len(Local._fields), 
 N_HALF_IN = HALF_REMOTE + REMOTE_MAX
 assert REMOTE_MAX == channel_law.PAYLOAD_MAX == 8  # held() reads 8 floats
 
-try:
-    import numba
+if numba is not None:  # else only the Python engine runs a CompiledLaw (its step's Python function)
     from llvmlite import ir
     from numba import carray, types
     from numba.core import cgutils
     from numba.extending import intrinsic, overload
-
-    from teleop_mj.engine import jitcache
-
-    jitcache.install()
-    njit = numba.njit(cache=True, error_model="numpy")
 
     @intrinsic
     def call(typingctx, fn, c, x, m, n_out):
@@ -178,9 +174,6 @@ try:
             NET[row + i] = RB[h + i] if have_m else math.nan
         for i in range(n_m):
             NET[row + n_s + i] = RF[h + i] if have_s else math.nan
-except ImportError:  # without numba only the Python engine runs a CompiledLaw (its step's Python function)
-    numba = None
-
 
 # ------------------------------------------------------------------ the constants: read from their flat floats
 def _constants_reader(ty):
