@@ -79,6 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-artifacts", dest="artifacts", action="store_false", help="skip recording and video")
     ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
     ap.add_argument("--no-plugin", dest="plugin", action="store_false", help="skip the compiled plugin's figures")
+    ap.add_argument("--plugin-only", action="store_true", help="measure only the compiled plugin's figures")
     ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
@@ -90,6 +91,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.recording_only:
         _report(recording_cost(args.scenario, args.controller, args.repeats), args.json)
+        return 0
+    if args.plugin_only:
+        _report(plugin_figures(preset(args.scenario), args.repeats), args.json)
         return 0
     if args.channel_only:
         _report(lossy_channel(preset(args.scenario), args.repeats), args.json)
@@ -121,13 +125,6 @@ def main(argv=None) -> int:
             "run_wall_s": [], "run_wall_compiled_s": []}
     compiled = sc.replace({"sim.engine": "compiled"})
     compile_s = simulate(compiled.replace({"sim.duration": 0.01}), args.controller).engine["compile_s"]
-    if args.plugin:
-        example = _example()
-        dt = sc.sim.dt * sc.sim.steps_per_control
-        plugin_off = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt, tau_f=0.0)  # the paper's law
-        plugin = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt)
-        simulate(compiled.replace({"sim.duration": 0.01}), plugin)  # compiles (or loads) the plugin
-        best.update(plugin_compiled_us=[], plugin_python_us=[], plugin_off_compiled_us=[], endob_compiled_us=[])
     for _ in range(args.repeats):
         plant.reset()
         best["bare_us"].append(per_step(bare, 50_000) * 1e6)
@@ -136,13 +133,6 @@ def main(argv=None) -> int:
         rc = simulate(compiled, args.controller)
         best["closed_loop_compiled_us"].append(rc.wall_s / rc.steps * 1e6)
         best["run_wall_compiled_s"].append(rc.wall_s)
-        if args.plugin:
-            for key, engine, c in (("plugin_compiled_us", compiled, plugin), ("plugin_off_compiled_us", compiled,
-                                   plugin_off), ("endob_compiled_us", compiled, "endob"),
-                                   ("plugin_python_us", sc.replace({"sim.engine": "python"}), plugin)):
-                rp = simulate(engine, c)
-                assert rp.engine["name"] == engine.sim.engine and rp.status == "ok", rp.message
-                best[key].append(rp.wall_s / rp.steps * 1e6)
         plant.reset()
         best["plant_us"].append(per_step(plant_only, 10_000) * 1e6)  # 1 s: at zero torque the hand goes through the pad at 1.8 s
         r = simulate(sc.replace({"sim.engine": "python"}), args.controller)
@@ -150,6 +140,8 @@ def main(argv=None) -> int:
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
     out.update(lossy_channel(sc, args.repeats))
+    if args.plugin:
+        out.update(plugin_figures(sc, args.repeats))
     if args.against:
         out.update(against(args.against, args.scenario, args.controller, args.repeats))
     if args.artifacts:
@@ -170,10 +162,6 @@ def main(argv=None) -> int:
     out["closed_loop_over_bare"] = out["closed_loop_us"] / out["bare_us"]
     out["compiled_over_bare_nstep"] = out["closed_loop_compiled_us"] / out["bare_nstep_us"]
     out["python_over_bare_nstep"] = out["closed_loop_us"] / out["bare_nstep_us"]
-    if args.plugin:
-        out["plugin_compiled_over_bare_nstep"] = out["plugin_compiled_us"] / out["bare_nstep_us"]
-        out["plugin_python_over_bare_nstep"] = out["plugin_python_us"] / out["bare_nstep_us"]
-        out["plugin_call_cost"] = out["plugin_off_compiled_us"] / out["endob_compiled_us"]
     out["compiled_realtime_factor"] = sc.sim.duration / out["run_wall_compiled_s"]
     out["jit_load_s"] = compile_s
     out["plant_over_bare"] = out["plant_us"] / out["bare_us"]
@@ -211,6 +199,39 @@ def lossy_channel(sc, repeats: int, controller: str = "endob-applied") -> dict:
             "lossy_python_us": b["python"] * 1e6, "lossy_bare_nstep_us": min(b["bare_c"], b["bare_p"]) * 1e6,
             "lossy_compiled_over_bare_nstep": b["compiled"] / b["bare_c"],
             "lossy_python_over_bare_nstep": b["python"] / b["bare_p"]}
+
+
+def plugin_figures(sc, repeats: int) -> dict:
+    """Per step of the run with the example compiled plugin (scripts/compiled_plugin_example.py): compiled /
+    bare nstep and Python / bare nstep, the bare loop timed beside each; and the call's cost, the example with
+    its filter off (the paper's law through the plugin's C function) over the built-in endob, both compiled."""
+    plant = LiftPlant(sc)
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    example = _example()
+    dt = sc.sim.dt * sc.sim.steps_per_control
+    plugin = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt)
+    plugin_off = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt, tau_f=0.0)  # the paper's law
+    compiled, python = sc.replace({"sim.engine": "compiled"}), sc.replace({"sim.engine": "python"})
+    jit = simulate(compiled.replace({"sim.duration": 0.01}), plugin).engine  # compiles (or loads) the plugin
+    best: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for key, run, c in (("plugin_compiled", compiled, plugin), ("plugin_python", python, plugin),
+                            ("plugin_off_compiled", compiled, plugin_off), ("endob_compiled", compiled, "endob")):
+            plant.reset()
+            best.setdefault(f"{key}_bare_nstep_us", []).append(per_step(bare_nstep, 100_000) * 1e6)
+            r = simulate(run, c)
+            assert r.engine["name"] == run.sim.engine and r.status == "ok", (key, r.engine, r.message)
+            best.setdefault(f"{key}_us", []).append(r.wall_s / r.steps * 1e6)
+    out = {k: min(v) for k, v in best.items()}
+    for key in ("plugin_compiled", "plugin_python"):
+        out[f"{key}_over_bare_nstep"] = out[f"{key}_us"] / out[f"{key}_bare_nstep_us"]
+    out["plugin_call_cost"] = out["plugin_off_compiled_us"] / out["endob_compiled_us"]
+    out["plugin_compile_s"] = jit.get("plugin_compile_s", 0.0)
+    return out
 
 
 def _example():

@@ -284,9 +284,10 @@ def _functions(plugin) -> tuple:
 
 def key(plugin) -> str:
     """sha256 (16 hex digits) of what a plugin's compiled code is made of: its functions' sources (and theirs,
-    ``sources``), the engine's key (teleop_mj.engine.jitcache.KEY: the laws and the kernels), the functions'
+    ``sources``), teleop_mj/control/plugins.py (the form), the engine's key (teleop_mj.engine.jitcache.KEY: the laws and the kernels), the functions'
     names, the constants' types, the state's length and, for a half, the payloads' lengths."""
     h = hashlib.sha256(jitcache.KEY.encode())
+    h.update(Path(inspect.getfile(Reading)).read_bytes())  # the form itself: Reading, Local (control/plugins.py)
     law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
     fns = [getattr(f, "py_func", f) for f in _functions(plugin)]
     for path in sorted({p for f in fns for p in sources(f)}):
