@@ -27,9 +27,10 @@ from teleop_mj.laws import tsm
 TAU_F = 5e-4  # the force filter's time constant [s] (0: no filter, the paper's law)
 
 W = obs.WIDTH
-# x: the force loop's flag, the position and force observers' (z, eps), the filtered forces
-X_LOOP, X_P, X_F, X_FH, X_FE = 0, 1, 1 + 2 * W, 1 + 4 * W, 2 + 4 * W
-N_X = 3 + 4 * W
+# x: the force loop's flag, the position and force observers' (z, eps), the filtered forces, the law's own
+# e_F low-pass state (tsm.T_eF; off by default)
+X_LOOP, X_P, X_F, X_FH, X_FE, X_EF_LP = 0, 1, 1 + 2 * W, 1 + 4 * W, 2 + 4 * W, 3 + 4 * W
+N_X = 4 + 4 * W
 
 Constants = namedtuple("Constants", ("law", "spec_P", "L_P", "spec_F", "L_F", "a"))
 
@@ -57,12 +58,13 @@ def step(c, x, m):
         f_h = x[X_FH] + c.a * (m.f_h - x[X_FH])
         f_e = x[X_FE] + c.a * (m.f_e - x[X_FE])
     x[X_FH], x[X_FE] = f_h, f_e
-    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, _, _) = tsm.step(
-        c.law, c.spec_P, c.L_P, load(x, X_P), c.spec_F, c.L_F, load(x, X_F), x[X_LOOP] != 0.0,
-        m.q_m, m.dq_m, m.q_s, m.dq_s, f_h, f_e, m.contact_h, m.contact_e, False)
+    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, _, _,
+     e_F_lp) = tsm.step(c.law, c.spec_P, c.L_P, load(x, X_P), c.spec_F, c.L_F, load(x, X_F), x[X_LOOP] != 0.0,
+                        x[X_EF_LP], m.q_m, m.dq_m, m.q_s, m.dq_s, f_h, f_e, m.contact_h, m.contact_e, False)
     store(x, X_P, state_P)
     store(x, X_F, state_F)
     x[X_LOOP] = 1.0 if force_loop else 0.0
+    x[X_EF_LP] = e_F_lp
     return tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat
 
 

@@ -3,7 +3,7 @@
 The functions here are decorated with ``njit`` (numba, ``cache=True``, keyed on the laws' sources by
 teleop_mj.engine.jitcache): the compiled engine (teleop_mj.engine.compiled) calls them inside MuJoCo's
 control callback. They hold no equation of their own: each step calls the same functions of
-teleop_mj.laws (plant, operator, observer, tsm, torque_map) that the Python engine's classes call, and
+teleop_mj.laws (plant, operator, observer, tsm, torque_map, rig) that the Python engine calls, and
 only moves the state between those functions and the arrays below; the classic architectures' sites
 and their TDPA ports are teleop_mj.engine.site_kernels, called from the two-site path of ``control``.
 tests/test_engine.py (test_engine_arch.py) holds ``control_step`` equal to the Python engine bit for bit
@@ -28,6 +28,7 @@ from teleop_mj.laws import channel as channel_law
 from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import operator as operator_law
 from teleop_mj.laws import plant as plant_law
+from teleop_mj.laws import rig as rig_law
 from teleop_mj.laws import tsm as tsm_law
 
 
@@ -89,8 +90,7 @@ S_S_H, S_DS_H, S_S_E, S_DS_E, S_S_REF, S_QFRC, S_N_H, S_N_E, S_COS_PI_T = (
 S_TAU_M, S_TAU_S, S_TV_M, S_TV_S, S_N_SAT = (_S[k] for k in ("TAU_M", "TAU_S", "TV_M", "TV_S", "N_SAT"))
 S_LOST_NZ, S_LOST_Q, S_LOST_SV = (_S[k] for k in ("LOST_NZ", "LOST_Q", "LOST_SV"))
 S_APP_M, S_APP_S = _S["APP_M"], _S["APP_S"]  # the torques applied (TAU_M, TAU_S computed D = P[DELAY] steps before)
-# sim.compute_delay's ring (teleop_mj.engine.step.ComputeDelay): S is S_SIZE + RING_WIDTH D long, and
-# S[S_RING + RING_WIDTH (j % D):] holds (tau_m, tau_s) computed at step j - D until step j's replace them
+# sim.compute_delay's ring (teleop_mj.laws.rig.compute_delay): S is S_SIZE + RING_WIDTH D long
 S_RING, RING_WIDTH = S_SIZE, 2
 MODE_RUN, MODE_SENSE = 0.0, 1.0  # MODE_SENSE: only sense the state (the run's final state, before checks)
 STOP_NONE, STOP_RANGE, STOP_LOST_HAND, STOP_LOST_BODY = 0.0, 1.0, 2.0, 3.0
@@ -99,10 +99,11 @@ STOP_NONE, STOP_RANGE, STOP_LOST_HAND, STOP_LOST_BODY = 0.0, 1.0, 2.0, 3.0
 # step's observer inputs v_P, v_F, its (q_m, q_s) and the torques it computed)
 _LS, LS_SIZE = _layout(("FORCE_LOOP", 1), ("U_P", 1), ("U_F", 1), ("D_P_HAT", 1), ("D_F_HAT", 1), ("SAT", 1),
                        ("XP", 2 * OBS_WIDTH), ("XF", 2 * OBS_WIDTH), ("V_P", 1), ("V_F", 1), ("Q_M", 1), ("Q_S", 1),
-                       ("TAU_M", 1), ("TAU_S", 1))
+                       ("TAU_M", 1), ("TAU_S", 1), ("E_F_LP", 1))
 LS_FORCE_LOOP, LS_U_P, LS_U_F, LS_D_P_HAT, LS_D_F_HAT, LS_SAT, LS_XP, LS_XF = (
     _LS[k] for k in ("FORCE_LOOP", "U_P", "U_F", "D_P_HAT", "D_F_HAT", "SAT", "XP", "XF"))
 LS_V_P, LS_V_F, LS_Q_M, LS_Q_S, LS_TAU_M, LS_TAU_S = (_LS[k] for k in ("V_P", "V_F", "Q_M", "Q_S", "TAU_M", "TAU_S"))
+LS_E_F_LP = _LS["E_F_LP"]  # the e_F low-pass's state (tsm.T_eF > 0)
 LS_SITE = LS_XP  # an architecture's site keeps its state where the paper's observers would (u_P .. stay 0)
 assert LS_SITE + sites.ROW_SIZE <= LS_SIZE and sites.PAYLOAD <= 5
 
@@ -194,12 +195,14 @@ def law_step(P, ls, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
     (defer: the observers' update left to ``law_observe``, its inputs kept in ls)."""
     spec_P, L_P, state_P = _observer(P, ls, P_OBS_P, P_LP, LS_XP)
     spec_F, L_F, state_F = _observer(P, ls, P_OBS_F, P_LF, LS_XF)
-    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, v_P, v_F) = tsm_law.step(
+    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, sat, force_loop, _, _, _, _, state_P, state_F, v_P, v_F,
+     e_F_lp) = tsm_law.step(
         tsm_law.Law(*block(P, P_LAW, N_LAW)), spec_P, L_P, state_P, spec_F, L_F, state_F,
-        ls[LS_FORCE_LOOP] != 0.0, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
+        ls[LS_FORCE_LOOP] != 0.0, ls[LS_E_F_LP], q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e, defer)
     _store(ls, LS_XP, state_P)
     _store(ls, LS_XF, state_F)
     ls[LS_FORCE_LOOP] = 1.0 if force_loop else 0.0
+    ls[LS_E_F_LP] = e_F_lp
     ls[LS_U_P], ls[LS_U_F], ls[LS_D_P_HAT], ls[LS_D_F_HAT] = u_P, u_F, d_P_hat, d_F_hat
     ls[LS_SAT] = 1.0 if sat else 0.0
     if defer:
@@ -222,12 +225,9 @@ def law_observe(P, ls, dtau_m, dtau_s):
 # ------------------------------------------------------------------ the loop: one physics step
 @njit
 def in_range(S, tau_m, tau_s):
-    """Every signal within the rig's range (teleop_mj.physics.plant.RANGE, bounds included): what
-    teleop_mj.engine.step.check_state accepts."""
-    return (-1.5 <= S[S_Q_M] <= 1.5 and -1.5 <= S[S_Q_S] <= 1.5 and -1.0 <= S[S_S_H] <= 1.0
-            and -0.05 <= S[S_S_E] <= 2.0 and -1e3 <= S[S_DQ_M] <= 1e3 and -1e3 <= S[S_DQ_S] <= 1e3
-            and -1e6 <= S[S_F_H] <= 0.0 and 0.0 <= S[S_F_E] <= 1e6 and -1e6 <= tau_m <= 1e6
-            and -1e6 <= tau_s <= 1e6)
+    """teleop_mj.laws.rig.in_range on the state in S: what teleop_mj.engine.step.check_state accepts."""
+    return rig_law.in_range(S[S_Q_M], S[S_Q_S], S[S_S_H], S[S_S_E], S[S_DQ_M], S[S_DQ_S], S[S_F_H], S[S_F_E],
+                            tau_m, tau_s)
 
 
 @njit
@@ -247,8 +247,7 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
     if P[P_NOISY] != 0.0:
         block = int(P[P_NOISE_BLOCK])
         w = ((j // block) % NOISE_SLOTS * block + j % block) * 6
-        mq_m, mdq_m, mq_s, mdq_s = q_m + NOISE[w], dq_m + NOISE[w + 1], q_s + NOISE[w + 2], dq_s + NOISE[w + 3]
-        mf_h, mf_e = f_h + NOISE[w + 4], f_e + NOISE[w + 5]
+        mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e = rig_law.measured(q_m, dq_m, q_s, dq_s, f_h, f_e, NOISE, w)
     prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
     two = P[P_TWO] != 0.0
     arch = P[P_SITE_M] != 0.0
@@ -302,13 +301,7 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
         S[S_TV_S] += abs(tau_s - prev_s)
         S[S_N_SAT] += sat
     S[S_TAU_M], S[S_TAU_S] = tau_m, tau_s
-    D = int(P[P_DELAY])
-    if D == 0:
-        S[S_APP_M], S[S_APP_S] = tau_m, tau_s
-    else:
-        at = S_RING + RING_WIDTH * (j % D)
-        S[S_APP_M], S[S_APP_S] = S[at], S[at + 1]
-        S[at], S[at + 1] = tau_m, tau_s
+    S[S_APP_M], S[S_APP_S] = rig_law.compute_delay(S, S_RING, int(P[P_DELAY]), j, tau_m, tau_s)
     if not in_range(S, tau_m, tau_s):
         S[S_STOP] = STOP_RANGE
         return False
