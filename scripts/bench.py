@@ -12,6 +12,10 @@ Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare nstep:  a bare ``mj_step(m, d, nstep=N)`` on the same model (MuJoCo's own loop, no Python per step);
 * compiled:    one step of the same run on the compiled engine (sim.engine = compiled: the loop inside
                MuJoCo's control callback), and compiled / bare nstep (the goal: <= 1.25);
+* plugin:      one step of the same run with the example compiled plugin (scripts/compiled_plugin_example.py)
+               on the compiled engine / bare nstep (the goal: <= 1.5), and on the Python engine / bare nstep;
+               and the call's cost: the example with its filter off (the paper's law, through the plugin's
+               C function) over the built-in endob, both compiled (--no-plugin skips);
 all interleaved in each repeat, so a loaded machine slows them alike;
 * lossy channel: endob-applied over a 50 ms channel each way with 5 ms jitter and 1 % loss, the same 10 s
                run on the compiled and on the Python engine, each over a bare ``mj_step(m, d, nstep=N)``
@@ -74,6 +78,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the numbers to this file")
     ap.add_argument("--no-artifacts", dest="artifacts", action="store_false", help="skip recording and video")
     ap.add_argument("--no-memory", dest="memory", action="store_false", help="skip the long-run memory check")
+    ap.add_argument("--no-plugin", dest="plugin", action="store_false", help="skip the compiled plugin's figures")
+    ap.add_argument("--plugin-only", action="store_true", help="measure only the compiled plugin's figures")
     ap.add_argument("--video-only", action="store_true", help="measure only the video (both looks)")
     ap.add_argument("--video-seconds", type=float, default=3.0, help="simulated seconds of the video's run")
     ap.add_argument("--recording-only", action="store_true", help="measure only the recording's cost (whole processes)")
@@ -88,6 +94,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.recording_only:
         _report(recording_cost(args.scenario, args.controller, args.repeats), args.json)
+        return 0
+    if args.plugin_only:
+        _report(plugin_figures(preset(args.scenario), args.repeats), args.json)
         return 0
     if args.channel_only:
         _report(lossy_channel(preset(args.scenario), args.repeats), args.json)
@@ -137,6 +146,8 @@ def main(argv=None) -> int:
         best["run_wall_s"].append(r.wall_s)
     out = {k: min(v) for k, v in best.items()}
     out.update(lossy_channel(sc, args.repeats))
+    if args.plugin:
+        out.update(plugin_figures(sc, args.repeats))
     if args.against:
         out.update(against(args.against, args.scenario, args.controller, args.repeats))
     if args.artifacts:
@@ -194,6 +205,51 @@ def lossy_channel(sc, repeats: int, controller: str = "endob-applied") -> dict:
             "lossy_python_us": b["python"] * 1e6, "lossy_bare_nstep_us": min(b["bare_c"], b["bare_p"]) * 1e6,
             "lossy_compiled_over_bare_nstep": b["compiled"] / b["bare_c"],
             "lossy_python_over_bare_nstep": b["python"] / b["bare_p"]}
+
+
+def plugin_figures(sc, repeats: int) -> dict:
+    """Per step of the run with the example compiled plugin (scripts/compiled_plugin_example.py): compiled /
+    bare nstep and Python / bare nstep, the bare loop timed beside each; and the call's cost, the example with
+    its filter off (the paper's law through the plugin's C function) over the built-in endob, both compiled."""
+    plant = LiftPlant(sc)
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    example = _example()
+    dt = sc.sim.dt * sc.sim.steps_per_control
+    plugin = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt)
+    plugin_off = example.factory(sc, l_m=plant.l_m, l_s=plant.l_s, dt=dt, tau_f=0.0)  # the paper's law
+    compiled, python = sc.replace({"sim.engine": "compiled"}), sc.replace({"sim.engine": "python"})
+    jit = simulate(compiled.replace({"sim.duration": 0.01}), plugin).engine  # compiles (or loads) the plugin
+    best: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for key, run, c in (("plugin_compiled", compiled, plugin), ("plugin_python", python, plugin),
+                            ("plugin_off_compiled", compiled, plugin_off), ("endob_compiled", compiled, "endob")):
+            plant.reset()
+            best.setdefault(f"{key}_bare_nstep_us", []).append(per_step(bare_nstep, 100_000) * 1e6)
+            r = simulate(run, c)
+            assert r.engine["name"] == run.sim.engine and r.status == "ok", (key, r.engine, r.message)
+            best.setdefault(f"{key}_us", []).append(r.wall_s / r.steps * 1e6)
+    out = {k: min(v) for k, v in best.items()}
+    for key in ("plugin_compiled", "plugin_python"):
+        out[f"{key}_over_bare_nstep"] = out[f"{key}_us"] / out[f"{key}_bare_nstep_us"]
+    out["plugin_call_cost"] = out["plugin_off_compiled_us"] / out["endob_compiled_us"]
+    out["plugin_compile_s"] = jit.get("plugin_compile_s", 0.0)
+    return out
+
+
+def _example():
+    """scripts/compiled_plugin_example.py as a module (its factory takes tau_f)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent / "compiled_plugin_example.py"
+    spec = importlib.util.spec_from_file_location("compiled_plugin_example", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 ARCHITECTURES = ("pp", "pf", "4ch", "wave")

@@ -26,6 +26,28 @@ units, so that F v is the power entering the channel from that site, and ``step(
 applying the passivity controller's damping pc (impedance: F + pc v; admittance: v + pc F). Halves
 without one are refused (exit 2): TDPA is never silently skipped.
 
+A third form compiles: the factory returns a ``CompiledLaw(step, constants, state)``, a centralised law whose
+``step(c, x, m)`` numba can compile (module docstring of teleop_mj.engine.plugin_kernels, and
+scripts/compiled_plugin_example.py). It runs inside the compiled engine (a C function the kernels call),
+and on the Python engine as the step's Python function, with the same bits:
+
+* ``c``, the constants: a tuple or namedtuple of numbers (float, int, bool), nested as you like; read only;
+* ``x``, the state: a 1-d float64 array (``state`` is its initial value, restored by ``reset``), which the
+  step updates in place;
+* ``m``, a ``Reading`` (t, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e), the Measurement's fields;
+* it returns ``(tau_m, tau_s)`` or ``OUTPUTS``, ``(tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, saturated)``.
+
+Two compiled site halves, ``(CompiledHalf("master", send, step, constants, state, payload), CompiledHalf("slave",
+...))``, run over the channel in the compiled engine: ``send(c, x, local) -> payload`` and ``step(c, x,
+local, remote, got) -> tau`` or ``(tau, saturated)`` (``local`` a Local, ``remote`` the other half's payload as
+last received, zeros while ``got`` is False); docs/plugins.md.
+
+Decorate the step with ``numba.njit`` or ``teleop_mj.laws.jitable`` (or leave it plain: it is compiled as
+it is), and its helpers likewise; the laws of teleop_mj.laws are at hand. It must not raise (a compiled
+step cannot): a non-finite torque ends the run as diverged on both engines. The compiled code is cached,
+keyed on the step's source files (teleop_mj.engine.plugin_kernels.key). A step numba cannot compile is
+refused before the run (exit 2) unless sim.engine = python.
+
 Optional attributes are logged when present: ``name``, ``u_P``, ``u_F``, ``d_P_hat``, ``d_F_hat``,
 ``saturated`` (otherwise 0). The loop clips nothing: limit your torques to teleop.tau_max yourself.
 A factory or controller that cannot be loaded, lacks a method or returns the wrong kind of thing is
@@ -35,14 +57,156 @@ or raises during the run stops it (ControllerError: status "failed", exit 4, par
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import math
 import sys
+from collections import namedtuple
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
 GROUP = "teleop_mj.controllers"
+
+
+# what a CompiledLaw's step reads (teleop_mj.control.controller.Measurement's fields) and returns
+Reading = namedtuple("Reading", ("t", "q_m", "dq_m", "q_s", "dq_s", "f_h", "f_e", "contact_h", "contact_e"))
+OUTPUTS = ("tau_m", "tau_s", "u_P", "u_F", "d_P_hat", "d_F_hat", "saturated")
+
+
+def outputs(r) -> tuple:
+    """A CompiledLaw step's return as the seven OUTPUTS: (tau_m, tau_s) gets zeros for the rest."""
+    if len(r) == 2:
+        return (r[0], r[1], 0.0, 0.0, 0.0, 0.0, 0.0)
+    return r
+
+
+def flatten(c) -> list[float]:
+    """The constants' numbers in order (depth first), as floats; ValueError naming what is not a number."""
+    out: list[float] = []
+
+    def walk(v, where):
+        if isinstance(v, tuple):
+            for i, item in enumerate(v):
+                walk(item, f"{where}.{v._fields[i]}" if hasattr(v, "_fields") else f"{where}[{i}]")
+        elif isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating)):
+            f = float(v)
+            if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and int(f) != v:
+                raise ValueError(f"constants{where} = {v} is an integer a float cannot hold exactly")
+            out.append(f)
+        else:
+            raise ValueError(f"constants{where} is a {type(v).__name__}: the constants hold only numbers (float,"
+                             " int, bool) in tuples or namedtuples")
+
+    walk(c, "")
+    return out
+
+
+class CompiledLaw:
+    """A user's centralised law in the compiled form (the module docstring): ``step(c, x, m)``, its constants
+    and its state's initial value. On the Python engine ``step(measurement)`` runs the step's Python function."""
+
+    def __init__(self, step, constants, state, *, name: str = ""):
+        self.step_fn = step
+        self.py_step = getattr(step, "py_func", step)  # a numba dispatcher's Python function
+        if not callable(self.py_step) or not hasattr(self.py_step, "__code__"):
+            raise ValueError(f"CompiledLaw: step is a {type(step).__name__}: give a function step(c, x, m)")
+        if not isinstance(constants, tuple):
+            raise ValueError(f"CompiledLaw: constants is a {type(constants).__name__}: give a tuple or namedtuple of"
+                             " numbers")
+        flatten(constants)  # ValueError naming a constant that is not a number
+        x0 = np.asarray(state, dtype=np.float64)
+        if x0.ndim != 1:
+            raise ValueError(f"CompiledLaw: state has shape {x0.shape}: give a 1-d array of floats")
+        self.constants, self.state0 = constants, x0.copy()
+        self.state = x0.copy()
+        self.name = name or self.py_step.__name__
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    @property
+    def file(self) -> str:
+        return self.py_step.__code__.co_filename
+
+    def reset(self) -> None:
+        self.state[:] = self.state0
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    def step(self, m) -> tuple[float, float]:
+        """The Python engine's step: the step's Python function on this Measurement."""
+        try:
+            r = outputs(self.py_step(self.constants, self.state, Reading(m.t, m.q_m, m.dq_m, m.q_s, m.dq_s, m.f_h,
+                                                                         m.f_e, m.contact_h, m.contact_e)))
+            tau_m, tau_s = float(r[0]), float(r[1])
+            self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = float(r[2]), float(r[3]), float(r[4]), float(r[5])
+            self.saturated = float(r[6])
+        except Exception as exc:  # the compiled form has no exceptions: on the Python engine they stop the run
+            raise ControllerError(m.t, f"controller {self.name!r}: step() of {self.file} raised"
+                                       f" {type(exc).__name__}: {exc}") from exc
+        return tau_m, tau_s
+
+
+# what a CompiledHalf reads of its own site (teleop_mj.control.sites.LocalReading's fields)
+Local = namedtuple("Local", ("t", "q", "dq", "f", "contact"))
+REMOTE_MAX = 8  # the most floats a CompiledHalf sends (teleop_mj.laws.channel's PAYLOAD_MAX)
+
+
+def half_outputs(r) -> tuple:
+    """A CompiledHalf step's return as (tau, saturated): a lone torque has saturated 0."""
+    if isinstance(r, tuple):
+        return r[0], r[1]
+    return r, 0.0
+
+
+class CompiledHalf:
+    """One site's half in the compiled form (the module docstring): ``send(c, x, local) -> PAYLOAD floats`` and
+    ``step(c, x, local, remote, got) -> tau`` or ``(tau, saturated)``, its constants and its state's initial
+    value. ``local`` is a Local, ``remote`` the other half's latest payload received (zeros while ``got`` is
+    False: nothing received yet). On the Python engine its send(local) and step(local, remote) are those of a
+    site half (teleop_mj.control.sites), running the Python functions."""
+
+    def __init__(self, side: str, send, step, constants, state, payload: tuple[str, ...], *, name: str = ""):
+        if side not in ("master", "slave"):
+            raise ValueError(f"CompiledHalf side {side!r}: must be 'master' or 'slave'")
+        if not (isinstance(payload, tuple) and all(isinstance(p, str) for p in payload)
+                and 0 < len(payload) <= REMOTE_MAX):
+            raise ValueError(f"CompiledHalf ({side}): PAYLOAD {payload!r}: give a tuple of 1 to {REMOTE_MAX} names of"
+                             " what send() returns")
+        self.side, self.PAYLOAD = side, payload
+        self.law = CompiledLaw(step, constants, state, name=name)  # the constants' and state's checks and reset
+        self.send_fn, self.py_send = send, getattr(send, "py_func", send)
+        self.name = self.law.name
+        self.remote_zeros: tuple = ()
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = self.saturated = 0.0
+
+    @property
+    def constants(self):
+        return self.law.constants
+
+    @property
+    def state(self):
+        return self.law.state
+
+    def reset(self) -> None:
+        self.law.reset()
+        self.saturated = 0.0
+
+    def send(self, local) -> tuple:
+        return checked_payload(self.name, self.side, local.t, len(self.PAYLOAD), lambda: self.py_send(
+            self.law.constants, self.law.state, Local(local.t, local.q, local.dq, local.f, local.contact)))
+
+    def step(self, local, remote) -> float:
+        got = remote is not None
+        try:
+            tau, sat = half_outputs(self.law.py_step(self.law.constants, self.law.state,
+                                                     Local(local.t, local.q, local.dq, local.f, local.contact),
+                                                     tuple(remote) if got else self.remote_zeros, got))
+            tau, self.saturated = float(tau), 1.0 if sat else 0.0
+        except Exception as exc:
+            raise ControllerError(local.t, f"controller {self.name!r}: {self.side} step() of {self.law.file}"
+                                           f" raised {type(exc).__name__}: {exc}") from exc
+        return tau
 
 
 class ControllerError(Exception):
@@ -80,7 +244,8 @@ def load_factory(spec: str):
         path = Path(where)
         if not path.is_file():
             raise ValueError(f"controller {spec!r}: no such file {where}")
-        mod_name = f"teleop_mj_user_{abs(hash(str(path.resolve())))}"
+        # a name stable across processes: numba's cache of a compiled plugin finds the module by it
+        mod_name = f"teleop_mj_user_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
         try:
             spec_ = importlib.util.spec_from_file_location(mod_name, path)
             module = importlib.util.module_from_spec(spec_)
@@ -117,7 +282,17 @@ def make(spec: str, scenario, *, l_m: float, l_s: float, dt: float):
         if len(made) != 2:
             raise ValueError(f"controller {spec!r}: the factory returned a tuple of {len(made)}: return one"
                              " controller or two site halves (master, slave)")
+        if all(isinstance(h, CompiledHalf) for h in made):  # the compiled form: as it is on both engines
+            master, slave = made
+            if (master.side, slave.side) != ("master", "slave"):
+                raise ValueError(f"controller {spec!r}: the factory returned halves of sides {master.side!r},"
+                                 f" {slave.side!r}: return (master, slave)")
+            master.remote_zeros, slave.remote_zeros = (0.0,) * len(slave.PAYLOAD), (0.0,) * len(master.PAYLOAD)
+            return made
         return tuple(CheckedHalf(spec, h, side) for h, side in zip(made, ("master", "slave")))
+    if isinstance(made, CompiledLaw):
+        made.spec = spec
+        return made
     return CheckedController(spec, made)
 
 
@@ -170,6 +345,17 @@ def _two_floats(out):
     return (a, b) if math.isfinite(a) and math.isfinite(b) else None
 
 
+def checked_payload(name: str, side: str, t: float, n: int, send) -> tuple:
+    """A half's ``send()`` as n floats, else ControllerError naming the controller and the side (it stops the run)."""
+    try:
+        out = tuple(float(x) for x in send())
+    except Exception as exc:
+        raise ControllerError(t, f"controller {name!r}: {side} send() failed: {type(exc).__name__}: {exc}") from exc
+    if len(out) != n:
+        raise ControllerError(t, f"controller {name!r}: {side} send() returned {len(out)} values, PAYLOAD names {n}")
+    return out
+
+
 class CheckedHalf:
     """A user's site half (teleop_mj.control.sites), its payloads and torques checked."""
 
@@ -189,15 +375,7 @@ class CheckedHalf:
         self.inner.reset()
 
     def send(self, local) -> tuple:
-        try:
-            out = tuple(float(x) for x in self.inner.send(local))
-        except Exception as exc:
-            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() failed:"
-                                           f" {type(exc).__name__}: {exc}") from exc
-        if len(out) != len(self.PAYLOAD):
-            raise ControllerError(local.t, f"controller {self.spec!r}: {self.side} send() returned {len(out)} values,"
-                                           f" PAYLOAD names {len(self.PAYLOAD)}")
-        return out
+        return checked_payload(self.spec, self.side, local.t, len(self.PAYLOAD), lambda: self.inner.send(local))
 
     def step(self, local, remote) -> float:
         return self.checked_step(local, remote)
@@ -227,7 +405,7 @@ def with_tdpa(spec: str, halves: tuple, *, period: float, a_max: float = 0.0) ->
 
     out = []
     for h in halves:
-        inner = h.inner
+        inner = getattr(h, "inner", h)  # a CompiledHalf is not wrapped (and declares no port)
         kind = getattr(inner, "PORT_KIND", None)
         missing = [n for n in ("port", "step") if not callable(getattr(inner, n, None))]
         if kind not in ("impedance", "admittance") or missing:

@@ -30,10 +30,11 @@ import types as pytypes
 import mujoco
 import numpy as np
 
-from teleop_mj.control.controller import BilateralTSM, Measurement
-from teleop_mj.control.sites import AppliedSite, PaperSite
+from teleop_mj.control.controller import Measurement
+from teleop_mj.control.plugins import REMOTE_MAX, CompiledHalf, CompiledLaw, flatten, is_spec
+from teleop_mj.control.sites import AppliedSite, PaperSite, TwoSites
 from teleop_mj.engine import kernels as K
-from teleop_mj.engine import site_kernels
+from teleop_mj.engine import plugin_kernels, site_kernels
 from teleop_mj.engine.loop import Loop
 from teleop_mj.engine.step import NOISE_BLOCK, WARNING_CHECK, Diverged, check_state, next_row
 from teleop_mj.laws.operator import Path
@@ -147,9 +148,14 @@ def uncovered(scenario, controller, plant) -> str:
 
     if K.numba is None:
         return "numba is not installed (pip install numba)"
-    if not isinstance(controller, str):
-        return "the controller is a Python object (a user's controller runs on the Python engine)"
-    if controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
+    law = compiled_law(scenario, controller)
+    if law is None and not isinstance(controller, str):
+        return ("the controller is a Python object (a user's controller runs compiled only in the compiled form,"
+                " teleop_mj.control.plugins.CompiledLaw)")
+    if law is None and is_spec(controller):
+        return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw or CompiledHalf"
+                " pair: the compiled form is in teleop_mj/control/plugins.py)")
+    if law is None and controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
         return (f"controller {controller!r} is not a built-in controller"
                 f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
     if plant is not None and plant.k != 0:
@@ -159,12 +165,42 @@ def uncovered(scenario, controller, plant) -> str:
     return ""
 
 
+def compiled_law(scenario, controller):
+    """The CompiledLaw that ``controller`` (an object or a controller's name) is or that its plugin's factory
+    makes, or the (master, slave) CompiledHalf pair it makes, else None (a built-in's name, a Python
+    controller)."""
+    if isinstance(controller, CompiledLaw):
+        return controller
+    if not isinstance(controller, str) or not is_spec(controller):
+        return None
+    from teleop_mj.control.plugins import make
+    from teleop_mj.physics.geometry import L_M, L_S
+
+    made = make(controller, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control)
+    if isinstance(made, CompiledLaw) or (isinstance(made, tuple) and isinstance(made[0], CompiledHalf)):
+        return made
+    return None
+
+
+def compiled_parts(c) -> list:
+    """What a run of a user's compiled controller ``c`` compiles: [the CompiledLaw], [its two CompiledHalf],
+    or [] (a built-in)."""
+    if isinstance(c, CompiledLaw):
+        return [c]
+    if isinstance(c, TwoSites) and isinstance(c.master, CompiledHalf):
+        return [c.master, c.slave]
+    return []
+
+
 # ------------------------------------------------------------------ the run
-def _params(scenario, plant, controller) -> np.ndarray:
+def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
+    """P of a run; ``plugin``: for a user's compiled controller, (C function, flat constants, state) of its
+    CompiledLaw or of each of its CompiledHalf (teleop_mj.engine.plugin_kernels)."""
     sim = scenario.sim
-    two = not isinstance(controller, BilateralTSM)
-    arch = two and not isinstance(controller.master, PaperSite)  # a classic architecture's TDPA-wrapped halves
-    law = None if arch else controller.master.law if two else controller
+    two = isinstance(controller, TwoSites)
+    # a classic architecture's TDPA-wrapped halves (not the paper's sites, not a user's compiled halves)
+    arch = two and not plugin and not isinstance(controller.master, PaperSite)
+    law = None if (arch or plugin) else controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
     P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
@@ -178,7 +214,15 @@ def _params(scenario, plant, controller) -> np.ndarray:
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    if arch:
+    if plugin:  # the addresses of the plugin's C functions, their constants and states; the halves' payloads
+        PK = plugin_kernels
+        at = K.P_PLUGIN
+        for part, (fn, flat, state) in zip((PK.MASTER, PK.SLAVE), plugin):
+            P[at + part + PK.FN], P[at + part + PK.CONSTANTS], P[at + part + PK.STATE] = (
+                fn.address, flat.ctypes.data, state.ctypes.data)
+        if two:
+            P[at + PK.N_M], P[at + PK.N_S] = len(controller.master.PAYLOAD), len(controller.slave.PAYLOAD)
+    elif arch:
         site_kernels.put(P, K.P_SITE_M, controller.master)
         site_kernels.put(P, K.P_SITE_S, controller.slave)
     else:
@@ -204,15 +248,22 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
     N, L = sim.steps_per_control, sim.log_every
-    c = build(controller, scenario, l_m=plant.l_m, l_s=plant.l_s, dt=N * sim.dt, seed=seed)
+    c = controller if isinstance(controller, CompiledLaw) else build(controller, scenario, l_m=plant.l_m,
+                                                                      l_s=plant.l_s, dt=N * sim.dt, seed=seed)
     c.reset()
-    two = not isinstance(c, BilateralTSM)
+    two = isinstance(c, TwoSites)
+    parts = compiled_parts(c)
     links = (c.forward, c.backward) if two else ()
     for link in links:  # the links' states carry the payload floats: the kernels run the law on them
-        link.reset(floats=K.PAYLOAD)
+        link.reset(floats=REMOTE_MAX if parts else K.PAYLOAD)
     m, d = plant.model, plant.data
+    plugin = []  # each part's C function, constants as flat floats and state (alive until the run ends)
+    for part in parts:
+        fn, plugin_jit = plugin_kernels.compile(part)
+        plugin.append((fn, np.array(flatten(part.constants) or [0.0]), part.state))
+        jit = {**jit, **plugin_jit}
 
-    P = _params(scenario, plant, c)
+    P = _params(scenario, plant, c, plugin)
     S = np.zeros(K.S_SIZE + K.RING_WIDTH * sim.compute_delay)  # the ring of sim.compute_delay at its end
     S[K.S_T], S[K.S_COS_PI_T] = plant.t, plant._cos_pi_t
     S[K.S_N_H:K.S_N_H + 3], S[K.S_N_E:K.S_N_E + 3] = plant.normal_h, plant.normal_e
@@ -223,7 +274,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = (site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
+    net_width = (plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two
+                 else site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
                  else K.net_width(P[K.P_APPLIED] != 0.0))
     assert not two or net_width == len(c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+from teleop_mj.engine import plugin_kernels
 from teleop_mj.engine import site_kernels as sites
 from teleop_mj.engine.jit import block, njit, numba  # noqa: F401 (numba: teleop_mj.engine.compiled asks)
 from teleop_mj.laws import channel as channel_law
@@ -54,7 +55,7 @@ _P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), 
                      ("TERMS", N_TERMS), ("INERTIA", N_INERTIA), ("HAND", N_HAND), ("PATH", N_PATH),
                      ("NOISE_BLOCK", 1), ("LAW", N_LAW), ("OBS_P", N_SPEC), ("OBS_F", N_SPEC), ("LP", OBS_WIDTH),
                      ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1), ("SITE_M", sites.SITE_SIZE),
-                     ("SITE_S", sites.SITE_SIZE))
+                     ("SITE_S", sites.SITE_SIZE), ("PLUGIN", plugin_kernels.WIDTH))
 P_DT, P_N, P_L, P_DECIM, P_NOISY, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "TWO"))
 P_APPLIED = _P["APPLIED"]  # the two sites are AppliedSite halves (the causal splits), else PaperSite
 P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH = (
@@ -65,6 +66,7 @@ P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
 # the classic architectures' sites (teleop_mj.engine.site_kernels): P[P_SITE_M] is the master's kind, 0 for the
 # paper's sites; their states in LS[0] (master), LS[1] (slave) from LS_SITE on
 P_SITE_M, P_SITE_S = _P["SITE_M"], _P["SITE_S"]
+P_PLUGIN = _P["PLUGIN"]  # a user's compiled law: its addresses (teleop_mj.engine.plugin_kernels), else zeros
 
 
 def put(P, block: str, values) -> None:
@@ -252,7 +254,12 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
     have_m = have_s = False
     applied = P[P_APPLIED] != 0.0
     rq_s = rdq_s = rf_e = rc_e = rt_s = rq_m = rdq_m = rf_h = rc_h = rt_m = 0.0
-    if two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
+    halves = two and P[P_PLUGIN + plugin_kernels.FN] != 0.0  # a user's compiled halves (plugin_kernels.halves)
+    if halves:
+        tau_m, tau_s, sat = plugin_kernels.halves(P, P_PLUGIN, RF, RB, j, S[S_T], mq_m, mdq_m, mf_h, c_h, mq_s, mdq_s,
+                                                  mf_e, c_e)
+        have_m, have_s = channel_law.held_step(RB) >= 0, channel_law.held_step(RF) >= 0
+    elif two:  # TwoSites: send, carry (teleop_mj.laws.channel), compute each site's half
         if arch:  # a classic architecture's packets (site_kernels.send); its halves' torques below
             channel_law.push(RF, j, sites.send(P, P_SITE_M, LS[0], LS_SITE, mq_m, mdq_m, mf_h))
             channel_law.push(RB, j, sites.send(P, P_SITE_S, LS[1], LS_SITE, mq_s, mdq_s, mf_e))
@@ -282,6 +289,10 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             lim = P[P_LAW + LAW_TAU_MAX]
             sat = 1.0 if ((LS[0, LS_SAT] != 0.0 and abs(tau_m) >= lim)
                           or (LS[1, LS_SAT] != 0.0 and abs(tau_s) >= lim)) else 0.0
+    elif P[P_PLUGIN + plugin_kernels.FN] != 0.0:  # a user's compiled law: its logged outputs where law_step's go
+        tau_m, tau_s = plugin_kernels.step(P, P_PLUGIN, LS[0, LS_U_P:LS_SAT + 1], S[S_T], mq_m, mdq_m, mq_s, mdq_s,
+                                           mf_h, mf_e, c_h, c_e)
+        sat = LS[0, LS_SAT]
     else:
         tau_m, tau_s = law_step(P, LS[0], mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e, c_h, c_e, False)
         sat = LS[0, LS_SAT]
@@ -305,14 +316,17 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
             LOG[at + i] = vals[i]
         if two:
             npay = PAYLOAD if applied else PAYLOAD - 1
-            at = row * (sites.net_width(P[P_SITE_M], P[P_SITE_S]) if arch else 6 + 2 * npay)
+            at = row * (plugin_kernels.net_width(P, P_PLUGIN) if halves
+                        else sites.net_width(P[P_SITE_M], P[P_SITE_S]) if arch else 6 + 2 * npay)
             period, nan = P[P_PERIOD], math.nan
             NET[at] = float(channel_law.age_steps(RB, j)) * period if have_m else nan
             NET[at + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
             NET[at + 2], NET[at + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
             NET[at + 4], NET[at + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
             rx = (rq_s, rdq_s, rf_e, rc_e, rt_s, rq_m, rdq_m, rf_h, rc_h, rt_m)
-            if arch:
+            if halves:
+                plugin_kernels.log_rx(P, P_PLUGIN, NET, at + 6, RF, RB, have_m, have_s)
+            elif arch:
                 sites.log(P, P_SITE_M, P_SITE_S, LS[0], LS[1], LS_SITE, NET, at + 6, have_m, rx[:4], have_s, rx[5:9])
             else:
                 for i in range(2 * npay):
