@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from teleop_mj import errors
 from teleop_mj.control.controller import make_controller
 from teleop_mj.engine import choose, kernels
+from teleop_mj.laws.operator import base_path
 from teleop_mj.physics import geometry as G
 from teleop_mj.physics import plant as plant_module
 from teleop_mj.physics.plant import LiftPlant
@@ -67,6 +69,17 @@ CASES = {
     "endob-compute3-delay-noise": ("endob", {"sim.compute_delay": 3, **DELAY, **NOISE}),
     "baseline-compute1-delay": ("baseline", {"sim.compute_delay": 1, "channel.delay": 0.001}),
 }
+# the operator's excitation (transparency): started, faded in (the chirp also out) inside the 0.3 s run; both
+# engines read the plant's one table (teleop_mj.physics.operator.Excitation.table)
+EXCITATIONS = {
+    "multisine": {"operator.excitation": "multisine", "operator.exc_t0": 0.05, "operator.exc_fade": 0.1,
+                  "operator.exc_f_lo": 2.0, "operator.exc_f_hi": 40.0},
+    "chirp": {"operator.excitation": "chirp", "operator.exc_t0": 0.02, "operator.exc_fade": 0.08,
+              "operator.exc_sweep": 0.25, "operator.exc_f_lo": 2.0, "operator.exc_f_hi": 40.0},
+}
+for _kind, _exc in EXCITATIONS.items():
+    CASES[f"endob-{_kind}"] = ("endob", _exc)
+    CASES[f"endob-applied-10ms-{_kind}"] = ("endob-applied", {**_exc, "channel.delay": 0.01})
 
 
 # every two-site controller the kernels run, over each kind of channel (teleop_mj.laws.channel): jitter with loss
@@ -95,7 +108,16 @@ def _bit_identical(sc, method, seed=3):
     assert (pc.k, pc.t) == (pp.k, pp.t)
     # not a run of zeros: the contacts closed (so did the force loop) and the torques moved
     assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0 and rp["d_F_hat"].std() >= 0
+    assert_excited(rp)
     return rp
+
+
+def assert_excited(r):
+    """An excited run's logged path left the paper's by more than half the excitation's peak."""
+    op = r.scenario.operator
+    if op.excitation != "none":
+        base = np.array([base_path(op, t)[0] for t in r.t])
+        assert np.abs(r["s_h_ref"] - base).max() > 0.5 * op.exc_amp
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -202,7 +224,6 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
     for ch in ({"channel.jitter": 0.001}, {"channel.loss": 0.01}, {"channel.rate_hz": 1000.0}):
         assert choose(LIFT.replace(ch), "endob")[0] == "compiled", ch
     for sc, ctrl, why in [
-        (LIFT.replace({"operator.excitation": "chirp"}), "endob", "operator.excitation"),
         (LIFT, make_controller("endob", LIFT, l_m=0.5, l_s=0.5, dt=1e-4), "Python object"),
     ]:
         engine, reason = choose(sc, ctrl)
@@ -210,8 +231,9 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
         with pytest.raises(ValueError, match="sim.engine = compiled cannot run this: .*" + why.split()[0]):
             choose(sc.replace({"sim.engine": "compiled"}), ctrl)
     assert choose(LIFT.replace({"sim.engine": "python"}), "endob") == ("python", "sim.engine = python")
-    r = simulate(LIFT.replace({"sim.duration": 0.01, "operator.excitation": "chirp"}), "pp")
-    assert r.engine["name"] == "python" and "excitation" in r.engine["reason"]
+    for kind in ("multisine", "chirp"):  # the operator's excitation (transparency, Z-width) runs compiled
+        r = simulate(LIFT.replace({"sim.duration": 0.01, "operator.excitation": kind}), "pp")
+        assert r.engine["name"] == "compiled", kind
     assert choose(LIFT.replace({"passivity.tdpa": True, "channel.loss": 0.01}), "wave")[0] == "compiled"
 
 
@@ -264,7 +286,8 @@ def test_a_python_run_during_a_compiled_one_is_not_touched_by_its_callback():
 def test_cli_refuses_sim_engine_compiled_it_cannot_cover_before_simulating(tmp_path, capsys):
     from teleop_mj.cli import main
 
-    code = main(["run", "--controller", "pp", "--set", "sim.engine=compiled", "--set", "operator.excitation=chirp",
+    plugin = f"{Path(__file__).resolve().parents[1]}/scripts/my_controller.py:factory"  # a plain-Python plugin
+    code = main(["run", "--controller", plugin, "--set", "sim.engine=compiled",
                  "--out", str(tmp_path / "r"),
                  "--no-video", "--no-rerun", "--no-figures", "--quiet"])
     err = capsys.readouterr().err

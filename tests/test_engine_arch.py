@@ -10,6 +10,7 @@ from teleop_mj.engine import choose, simulate
 from teleop_mj.engine.compiled import uncovered
 from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
+from test_engine import EXCITATIONS, assert_excited
 
 LIFT = preset("lift").replace({"sim.duration": 0.3})
 D50 = {"channel.delay": 0.05}
@@ -28,6 +29,9 @@ CASES.update({f"{a}-drift": (a, DRIFT) for a in ("pp", "pf")})
 CASES["4ch-z-delay-log3-noise"] = ("4ch", {**TDPA, "coupling.z": 1.0, "channel.delay_back": 0.03, "sim.log_every": 3,
                                            "sensors.q_noise": 1e-4, "sensors.f_noise": 0.5})
 CASES["pf-every2-compute1"] = ("pf", {**TDPA, "sim.control_every": 2, "sim.compute_delay": 1})
+# the operator's excitation (transparency) through pp with TDPA over a 10 ms channel
+CASES.update({f"pp-tdpa-10ms-{kind}": ("pp", {**exc, "channel.delay": 0.01, "passivity.tdpa": True})
+              for kind, exc in EXCITATIONS.items()})
 
 
 def _both(sc, name, seed=3):
@@ -58,6 +62,7 @@ def test_compiled_architecture_equals_python_bit_for_bit(case):
     # the case exercises what it names
     net = {"E_in_m", "E_out_s", "damping_m", "capped_s", "E_net", "F_c_m", "F_c_s"}
     assert net <= set(rp.signals) and rp["tau_s"].std() > 0 and np.abs(rp["F_c_s"]).max() > 0
+    assert_excited(rp)
     damped = np.abs(rp["damping_m"]).max() + np.abs(rp["damping_s"]).max()
     if "passivity.tdpa" not in over:
         assert damped == 0.0

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from teleop_mj.params import Operator
-from teleop_mj.physics.operator import Excitation, base_path, desired_path, multisine_lines
+from teleop_mj.physics.operator import Excitation, base_path, desired_path, multisine_lines, schroeder_phases
+from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
 
@@ -89,3 +90,33 @@ def test_multisine_peak_lines_and_amplitudes():
 def test_bad_excitation_keys_are_refused_naming_the_key(overrides, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
         LIFT.replace(overrides)
+
+
+def _slow(op, t):
+    """x(t) of the multisine the obvious way, from the docstring: lines k f_lo of amplitude ~ 1/k, Schroeder's
+    phases, the smoother-step fade w = 6u^5 - 15u^4 + 10u^3 written out."""
+    ex = Excitation(op)  # only its peak scaling (the amplitude of the lowest line) is taken from it
+    tau = t - op.exc_t0
+    if tau < 0:
+        return 0.0
+    u = min(tau / op.exc_fade, 1.0)
+    w = 6 * u**5 - 15 * u**4 + 10 * u**3
+    K = int(op.exc_f_hi / op.exc_f_lo + 1e-9)
+    phi = schroeder_phases(K)
+    return w * sum(ex.line_amp / k * math.sin(2 * math.pi * k * op.exc_f_lo * tau + phi[k - 1]) for k in range(1, K + 1))
+
+
+def test_the_table_is_the_excitation_at_each_physics_step():
+    """Row k of the table both engines read is x(k dt), against the signal written out the slow way."""
+    sc = LIFT.replace({"sim.duration": 0.3, "operator.excitation": "multisine", "operator.exc_t0": 0.05,
+                       "operator.exc_fade": 0.1, "operator.exc_f_lo": 2.0, "operator.exc_f_hi": 40.0})
+    op, dt = sc.operator, sc.sim.dt
+    table = LiftPlant(sc).excitation
+    assert table.shape == (int(round(sc.sim.duration / dt)) + 1, 3)
+    ks = np.arange(0, len(table), 97)
+    want = np.array([_slow(op, k * dt) for k in ks])
+    assert np.abs(table[ks, 0] - want).max() < 1e-15
+    assert np.abs(want).max() > 0.5 * op.exc_amp
+    # and the scalar form (the ODE reference's) agrees with it to rounding
+    ex = Excitation(op)
+    assert np.abs(np.array([ex(k * dt) for k in ks]) - table[ks]).max() < 1e-12

@@ -40,8 +40,9 @@ from teleop_mj.engine.step import NOISE_BLOCK, WARNING_CHECK, Diverged, check_st
 from teleop_mj.laws.operator import Path
 from teleop_mj.laws.plant import LOST_BODY, LOST_HAND
 
-# addresses of P, S, LS, LOG, NET, NOISE, RF, RB, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
-_TABLE = 25
+# addresses of P, S, LS, LOG, NET, NOISE, RF, RB, EXC, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
+_ARRAYS = 13
+_TABLE = 2 * _ARRAYS + 1
 
 
 if K.numba is not None:
@@ -90,14 +91,14 @@ def _callback(m, d):
     a = slot[0]
     if a == 0:
         return
-    tab = carray(_i64(a), 25)
-    if _addr(d) != tab[24]:  # another run's mjData (a Python-engine run in another thread): not ours
+    tab = carray(_i64(a), 27)  # _TABLE
+    if _addr(d) != tab[26]:  # another run's mjData (a Python-engine run in another thread): not ours
         return
-    K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]),
-                   carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[15]),
-                   carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]), carray(_f64(tab[6]), tab[18]),
-                   carray(_f64(tab[7]), tab[19]), carray(_f64(tab[8]), tab[20]), carray(_f64(tab[9]), tab[21]),
-                   carray(_f64(tab[10]), tab[22]), carray(_f64(tab[11]), tab[23]))
+    K.control_step(carray(_f64(tab[0]), tab[13]), carray(_f64(tab[1]), tab[14]),
+                   carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[16]),
+                   carray(_f64(tab[4]), tab[17]), carray(_f64(tab[5]), tab[18]), carray(_f64(tab[6]), tab[19]),
+                   carray(_f64(tab[7]), tab[20]), carray(_f64(tab[8]), tab[21]), carray(_f64(tab[9]), tab[22]),
+                   carray(_f64(tab[10]), tab[23]), carray(_f64(tab[11]), tab[24]), carray(_f64(tab[12]), tab[25]))
 
 
 def _build_callback():
@@ -160,8 +161,6 @@ def uncovered(scenario, controller, plant) -> str:
                 f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
     if plant is not None and plant.k != 0:
         return "the plant passed in has already advanced"
-    if scenario.operator.excitation != "none":
-        return f"operator.excitation = {scenario.operator.excitation!r} (only the paper's path is compiled)"
     return ""
 
 
@@ -234,6 +233,7 @@ def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
     if two:
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
+    P[K.P_EXC] = plant.excitation is not None
     return P
 
 
@@ -282,11 +282,14 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
     RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
-    arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
+    # the plant's excitation table (teleop_mj.physics.operator), the one the Python engine reads
+    EXC = np.zeros(3) if plant.excitation is None else plant.excitation.reshape(-1)
+    assert EXC.size >= 3 * (n_steps + 1) or plant.excitation is None
+    arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, EXC, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
     table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays] + [d._address], dtype=np.int64)
-    assert len(table) == _TABLE and d.sensordata.size == 22
+    assert len(arrays) == _ARRAYS and len(table) == _TABLE and d.sensordata.size == 22
 
     loop = Loop(scenario, plant, c, seed, progress=progress)  # the Python engine's noise, checks and ending
     noise = NOISE.reshape(-1, 6) if noisy else None

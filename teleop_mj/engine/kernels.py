@@ -55,7 +55,7 @@ _P, P_SIZE = _layout(("DT", 1), ("N", 1), ("L", 1), ("DECIM", 1), ("NOISY", 1), 
                      ("TERMS", N_TERMS), ("INERTIA", N_INERTIA), ("HAND", N_HAND), ("PATH", N_PATH),
                      ("NOISE_BLOCK", 1), ("LAW", N_LAW), ("OBS_P", N_SPEC), ("OBS_F", N_SPEC), ("LP", OBS_WIDTH),
                      ("LF", OBS_WIDTH), ("PERIOD", 1), ("DELAY", 1), ("SITE_M", sites.SITE_SIZE),
-                     ("SITE_S", sites.SITE_SIZE), ("PLUGIN", plugin_kernels.WIDTH))
+                     ("SITE_S", sites.SITE_SIZE), ("PLUGIN", plugin_kernels.WIDTH), ("EXC", 1))
 P_DT, P_N, P_L, P_DECIM, P_NOISY, P_TWO = (_P[k] for k in ("DT", "N", "L", "DECIM", "NOISY", "TWO"))
 P_APPLIED = _P["APPLIED"]  # the two sites are AppliedSite halves (the causal splits), else PaperSite
 P_CONTACT, P_GEOMETRY, P_PIVOT_M, P_PIVOT_S, P_TERMS, P_INERTIA, P_HAND, P_PATH = (
@@ -67,6 +67,7 @@ P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
 # paper's sites; their states in LS[0] (master), LS[1] (slave) from LS_SITE on
 P_SITE_M, P_SITE_S = _P["SITE_M"], _P["SITE_S"]
 P_PLUGIN = _P["PLUGIN"]  # a user's compiled law: its addresses (teleop_mj.engine.plugin_kernels), else zeros
+P_EXC = _P["EXC"]  # 1: operator.excitation is on, EXC[3 k:3 k + 3] holds its (x, dx, ddx) at step k (the plant's table)
 
 
 def put(P, block: str, values) -> None:
@@ -119,7 +120,7 @@ def net_width(applied: bool) -> int:
 
 # ------------------------------------------------------------------ the plant (teleop_mj.laws.plant, operator)
 @njit
-def sense(P, S, sens):
+def sense(P, S, sens, EXC):
     """LiftPlant.sense on the sensordata of state k: the contact law, the plant terms and the operator
     (the joint forces S[QFRC] that act over the next step). False when a contact pair was lost."""
     contact = plant_law.Contact(*block(P, P_CONTACT, N_CONTACT))
@@ -130,7 +131,11 @@ def sense(P, S, sens):
     pivot_m = plant_law.Pivot(*block(P, P_PIVOT_M, N_PIVOT))
     pivot_s = plant_law.Pivot(*block(P, P_PIVOT_S, N_PIVOT))
     t = S[S_T]
-    s_r, ds_r, dds_r = operator_law.base_path(path, t)
+    if P[P_EXC] != 0.0:
+        e = 3 * int(S[S_K])
+        s_r, ds_r, dds_r = operator_law.excited_path(path, t, EXC[e], EXC[e + 1], EXC[e + 2])
+    else:
+        s_r, ds_r, dds_r = operator_law.base_path(path, t)
     (lost, q_m, dq_m, q_s, dq_s, s_h, ds_h, s_e, ds_e, f_h, f_e, c_h, c_e, n_h, n_e, qfrc) = plant_law.sense(
         contact, geom, terms, hand, pivot_m, pivot_s, sens, (S[S_N_H], S[S_N_H + 1], S[S_N_H + 2]),
         (S[S_N_E], S[S_N_E + 1], S[S_N_E + 2]), t, S[S_COS_PI_T], s_r, ds_r, dds_r)
@@ -338,7 +343,7 @@ def control(P, S, LS, LOG, NET, NOISE, RF, RB, j):
 
 
 @njit
-def control_step(P, S, LS, LOG, NET, NOISE, RF, RB, sens, ctrl, qfrc, arm):
+def control_step(P, S, LS, LOG, NET, NOISE, RF, RB, EXC, sens, ctrl, qfrc, arm):
     """One physics step k, called where mj_step1 ends (state k sensed, before actuation): sense, control
     every N-th step, set this step's ctrl and qfrc_applied and the next step's armature.
 
@@ -346,9 +351,9 @@ def control_step(P, S, LS, LOG, NET, NOISE, RF, RB, sens, ctrl, qfrc, arm):
     chunks of steps, ends the run. In MODE_SENSE only the state is sensed."""
     if S[S_MODE] == MODE_SENSE:
         if S[S_STOP] == STOP_NONE:
-            sense(P, S, sens)
+            sense(P, S, sens, EXC)
         return
-    if S[S_STOP] != STOP_NONE or not sense(P, S, sens):
+    if S[S_STOP] != STOP_NONE or not sense(P, S, sens, EXC):
         ctrl[0] = ctrl[1] = 0.0
         qfrc[:] = 0.0
         return

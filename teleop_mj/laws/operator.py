@@ -43,3 +43,11 @@ def muscle_force(hand, s_r, ds_r, dds_r, s_h, ds_h, f_h):
     """The muscles' force on the hand, eq. (4) less the contact's own f_h:
     M_h dds_h^r + k_h (ds_h^r - ds_h) + b_h (s_h^r - s_h) + (lambda_h - 1) f_h."""
     return hand.M_h * dds_r + hand.k_h * (ds_r - ds_h) + hand.b_h * (s_r - s_h) + hand.lambda_h1 * f_h
+
+
+@jitable
+def excited_path(path, t, x, dx, ddx):
+    """(s_h^r, ds_h^r, dds_h^r): the paper's path plus the excitation (x, dx, ddx) of
+    teleop_mj.physics.operator.Excitation (its derivatives too, so eq. (4)'s feedforward stays consistent)."""
+    s, ds, dds = base_path(path, t)
+    return s + x, ds + dx, dds + ddx

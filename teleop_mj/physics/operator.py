@@ -11,6 +11,12 @@ down); the muscles supply the rest (teleop_mj.physics.plant applies it on the ha
 ``operator.excitation`` adds a small known signal x(t) to s_h^r, and its derivatives to ds_h^r and
 dds_h^r, so the feedforward of eq. (4) stays consistent: without contact the hand follows
 s_h^r + x exactly. It drives the transparency measurements (teleop_mj.analysis.transparency).
+
+Both engines read the excitation from one table, ``Excitation.table``: (x, dx, ddx) at every physics step
+k (t = k dt), built once per run by numpy before the first step (teleop_mj.physics.plant keeps it, the
+compiled engine reads the same array). Evaluated per step it cost 16 us (numpy, 30 lines) in Python and
+1.3 us compiled; the table costs ~2 us per step once (24 bytes a step: 14 MB for 60 s at 10 kHz), and
+reading it costs nothing in either engine.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from teleop_mj.laws import operator as operator_law
 from teleop_mj.params import Operator
 
 PEAK_SAMPLES_PER_LINE = 64  # samples per period and line when the multisine's peak is computed
+TABLE_BLOCK = 8192  # steps of Excitation.table computed at once
 
 
 # the paper's path, teleop_mj.laws.operator.base_path(op, t) (op: an Operator, or any object with its names)
@@ -30,12 +37,11 @@ base_path = operator_law.base_path
 
 
 def desired_path(op: Operator, t: float) -> tuple[float, float, float]:
-    """(s_h^r, ds_h^r, dds_h^r): the paper's path plus ``operator.excitation`` (none by default)."""
+    """(s_h^r, ds_h^r, dds_h^r) at any t: the paper's path plus ``operator.excitation`` (none by default).
+    The engines read the excitation from ``Excitation.table`` instead (the same values, to rounding)."""
     if op.excitation == "none":
         return base_path(op, t)
-    s, ds, dds = base_path(op, t)
-    x, dx, ddx = excitation_of(op)(t)
-    return s + x, ds + dx, dds + ddx
+    return operator_law.excited_path(op, t, *excitation_of(op)(t))
 
 
 # one Excitation per Operator value, kept with the value so that an id is never reused while cached
@@ -111,23 +117,51 @@ class Excitation:
         w, dw, ddw = smoother_step(u)
         return w, sign * dw / self.fade, ddw / self.fade**2
 
-    def signal(self, tau: float) -> tuple[float, float, float]:
-        """The unfaded excitation and its derivatives at tau = t - exc_t0."""
+    def signal(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The unfaded excitation and its derivatives at the times tau = t - exc_t0 (an array); the
+        multisine's lines summed in order, one at a time (the same bits whatever the array's length)."""
         if self.kind == "multisine":
-            theta = self.omega * tau + self.phase
-            s, c = np.sin(theta), np.cos(theta)
-            return float(self._a @ s), float(self._aw @ c), -float(self._aw2 @ s)
+            x, dx, ddx = np.zeros(len(tau)), np.zeros(len(tau)), np.zeros(len(tau))
+            for a, aw, aw2, omega, phase in zip(self._a, self._aw, self._aw2, self.omega, self.phase):
+                theta = omega * tau + phase
+                s = np.sin(theta)
+                x += a * s
+                dx += aw * np.cos(theta)
+                ddx -= aw2 * s
+            return x, dx, ddx
         rate = (self.f_hi - self.f_lo) / self.sweep  # Hz/s
         theta = 2 * math.pi * (self.f_lo * tau + 0.5 * rate * tau * tau)
         w = 2 * math.pi * (self.f_lo + rate * tau)  # instantaneous angular frequency
-        s, c = math.sin(theta), math.cos(theta)
+        s, c = np.sin(theta), np.cos(theta)
         A = self.amp
         return A * s, A * w * c, A * (2 * math.pi * rate * c - w * w * s)
 
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """(x, dx, ddx) at the times t (an array): rows of shape (len(t), 3), faded by ``window``."""
+        tau = np.asarray(t, dtype=float) - self.t0
+        out = np.zeros((len(tau), 3))
+        end = self.sweep if self.kind == "chirp" else math.inf
+        inside = (tau >= 0.0) & (tau < end)
+        full = inside & (np.minimum(tau, end - tau) >= self.fade)  # the window is (1, 0, 0) there
+        W = np.zeros((len(tau), 3))
+        W[full, 0] = 1.0
+        for i in np.flatnonzero(inside & ~full):  # the fades: a few rows, the scalar window
+            W[i] = self.window(float(tau[i]))
+        on = np.flatnonzero(W.any(axis=1))
+        if len(on):
+            (w, dw, ddw), (x, dx, ddx) = W[on].T, self.signal(tau[on])
+            out[on, 0], out[on, 1], out[on, 2] = w * x, dw * x + w * dx, ddw * x + 2 * dw * dx + w * ddx
+        return out
+
+    def table(self, dt: float, n: int, k0: int = 0) -> np.ndarray:
+        """(x, dx, ddx) at the physics steps k = k0 .. k0 + n - 1 (t = k dt, as the plant's clock): what both
+        engines read. Built TABLE_BLOCK steps at a time, so the temporaries stay small."""
+        out = np.empty((n, 3))
+        for j in range(0, n, TABLE_BLOCK):
+            k = np.arange(k0 + j, k0 + min(n, j + TABLE_BLOCK), dtype=float)
+            out[j:j + len(k)] = self.at(k * dt)
+        return out
+
     def __call__(self, t: float) -> tuple[float, float, float]:
-        tau = t - self.t0
-        w, dw, ddw = self.window(tau)
-        if w == 0.0 and dw == 0.0 and ddw == 0.0:
-            return 0.0, 0.0, 0.0
-        x, dx, ddx = self.signal(tau)
-        return w * x, dw * x + w * dx, ddw * x + 2 * dw * dx + w * ddx
+        x, dx, ddx = self.at(np.array([t]))[0].tolist()
+        return x, dx, ddx
