@@ -5,7 +5,8 @@ A numba ``cfunc`` of signature ``void(const mjModel*, mjData*)`` is registered w
 stages and their sensors, before actuation: the point where ``mj_step1`` ends. There it runs
 ``kernels.control_step``: it senses state k (the plant's contact law and terms), runs the controller
 every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and ``qfrc_applied``
-for this step and the armature for the next. That is the Python engine's mj_step1 / sense /
+for this step and the armature for the next; the operator's excitation it reads from the plant's table,
+as the Python engine does. That is the Python engine's mj_step1 / sense /
 controller / mj_step2 split, step for step. The run advances in chunks
 ``mj_step(m, d, nstep=chunk)`` ending where the Python loop checks (every WARNING_CHECK steps):
 between chunks Python hands over the next block of sensor noise and of the links' packet draws

@@ -12,7 +12,9 @@ on every method (architecture), kinematics, noise and channel combination the co
 
 Layouts: ``P`` holds a run's constants (the laws' namedtuples as blocks of their fields, rebuilt by
 name here: ``Law(*block(P, P_LAW, N_LAW))``), ``S`` the loop's state, ``LS`` one row per control law
-(one centralised, or one per site over the channel); the index names below say what each holds.
+(one centralised, or one per site over the channel), ``EXC`` the plant's table of the operator's
+excitation (teleop_mj.physics.operator.Excitation.table, row k at EXC[3 k:3 k + 3]); the index names below
+say what each holds.
 ``block`` reads a block as n straight loads, which LLVM keeps in registers and drops where a field
 is unused: rebuilding the namedtuples every step then costs what reading ``P[k]`` by hand did.
 """
