@@ -245,14 +245,15 @@ def test_summary_json_names_the_engine_and_its_compile_time():
     assert s["parameters"]["sim"]["engine"] == "auto"
 
 
-def test_a_warm_start_loads_the_cached_kernels_in_about_a_second():
-    """numba's cache=True: a fresh process loads the compiled callback instead of compiling it (cold: ~10 s)."""
+def test_a_warm_start_loads_the_cached_kernels():
+    """numba's cache=True: a fresh process loads the compiled callback instead of compiling it (cold: ~10 s;
+    the load's time is scripts/bench.py's jit_load_s, not asserted here: it depends on the machine's load)."""
     code = ("from teleop_mj.scenario import preset; from teleop_mj.engine import simulate; "
             "r = simulate(preset('lift').replace({'sim.duration': 0.01}), 'endob'); print(r.engine['compile_s'], r.engine['jit'])")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if cold
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     seconds, jit = out.stdout.split()
-    assert jit == "cached" and float(seconds) < 2.0  # measured 0.3-0.4 s; 2 s leaves room for a loaded machine
+    assert jit == "cached", (jit, seconds)
 
 
 def test_both_engines_call_the_one_plant_law():
