@@ -5,7 +5,7 @@
     r = tm.simulate(sc, "endob", seed=0)
     r.metrics()["e_P_rms_lifted"]       # m
     r.health                            # the warnings the CLI prints (teleop_mj.health); [] for a sound run
-    r.save("runs/my-run")               # timeseries.npz + summary.json (overwrite=True: replace an earlier result)
+    tm.save(r, "runs/my-run")           # timeseries.npz + summary.json (overwrite=True: replace an earlier result)
     tm.Result.load("runs/my-run")
 
 Units are SI throughout: times in s, positions in m, angles in rad, forces in N, torques in N m.
@@ -63,6 +63,16 @@ def simulate(scenario: Scenario, controller="endob", *, seed: int = 0, progress=
     return _simulate(scenario, controller, seed=seed, progress=progress)
 
 
+def save(result: Result, folder, *, overwrite: bool = False) -> dict:
+    """Write ``result``'s timeseries.npz and summary.json into ``folder`` (the files ``teleop-mj run`` writes,
+    without figures); returns the summary. A folder holding files is refused (ValueError) unless
+    ``overwrite=True``, and then replaced only if it holds an earlier teleop_mj result, never other files.
+    Read it back with ``Result.load(folder)``."""
+    from teleop_mj.outputs.summary import save as _save
+
+    return _save(result, folder, overwrite=overwrite, command="teleop_mj.api")
+
+
 def _one(args) -> tuple[str, Result]:
     scenario, controller, seed = args
     return controller, simulate(scenario, controller, seed=seed)
@@ -86,4 +96,4 @@ def compare(scenario: Scenario, controllers=("endob", "ndob", "baseline"), *, se
     return {c: done[c] for c in names}
 
 
-__all__ = ["Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets", "simulate"]
+__all__ = ["Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets", "save", "simulate"]

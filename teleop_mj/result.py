@@ -183,30 +183,6 @@ class Result:
 
         return metrics.compute(self)
 
-    def save(self, folder, *, overwrite: bool = False, command: str = "teleop_mj.api") -> dict:
-        """Write timeseries.npz and summary.json into ``folder``; returns the summary.
-
-        ``folder`` is created (with its parents), or may be an empty folder. A folder that holds files is
-        refused (ValueError) unless ``overwrite=True``, and even then it is replaced only if it holds an
-        earlier teleop_mj result (a summary.json, comparison.json or transparency.json), never anything
-        else: the CLI's ``--force``. The files are written beside or inside it first and replace the old
-        ones only once complete, so a failed save leaves the earlier result as it was.
-        Load it back with ``Result.load(folder)``.
-        """
-        from teleop_mj.outputs.folders import OutputError, Staging
-        from teleop_mj.outputs.summary import write_run
-
-        folder = Path(folder)
-        where = f"Result.save({str(folder)!r})"
-        if folder.is_dir() and any(folder.iterdir()) and not overwrite:
-            raise OutputError(f"{where}: the folder exists and is not empty: give a new folder, or overwrite=True"
-                              " to replace the result saved there")
-        try:
-            with Staging(folder, force=overwrite) as tmp:
-                return write_run(tmp, self, command=command)
-        except OutputError as exc:  # the CLI's wording: say it in the API's
-            raise OutputError(f"{where}: " + str(exc).removeprefix("--out ").replace("--force", "overwrite=True")) from None
-
 
 def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, control_dt: float,
            tip_map: str = "linear") -> dict[str, np.ndarray]:

@@ -22,43 +22,43 @@ def test_the_namespace_is_small_and_lazy():
     code = "import sys, teleop_mj; print('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
     assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets",
-                               "simulate"}
+                               "save", "simulate"}
     for name in tm.__all__:
         assert getattr(tm, name).__doc__, name
 
 
 def test_simulate_save_load_metrics_round_trip(tmp_path):
     r = tm.simulate(SHORT, "endob", seed=0)
-    summary = r.save(tmp_path / "run")
+    summary = tm.save(r, tmp_path / "run")
     back = tm.Result.load(tmp_path / "run")
     for s in SIGNALS:
         assert np.array_equal(back[s], r[s]), s
     assert back.metrics() == summary["metrics"] == r.metrics()
     assert back.health == summary["warnings"] == r.health
     with pytest.raises(ValueError, match="exists and is not empty: give a new folder, or overwrite=True"):
-        r.save(tmp_path / "run")
+        tm.save(r, tmp_path / "run")
 
 
 def test_save_overwrites_only_an_earlier_result_and_only_when_asked(tmp_path):
     first = tm.simulate(SHORT, "endob", seed=0)
     second = tm.simulate(SHORT, "baseline", seed=0)
-    first.save(tmp_path / "run")
+    tm.save(first, tmp_path / "run")
     with pytest.raises(ValueError, match="not empty"):
-        second.save(tmp_path / "run")
+        tm.save(second, tmp_path / "run")
     assert tm.Result.load(tmp_path / "run").controller == "endob"  # refused: untouched
-    second.save(tmp_path / "run", overwrite=True)
+    tm.save(second, tmp_path / "run", overwrite=True)
     back = tm.Result.load(tmp_path / "run")
     assert back.controller == "baseline" and np.array_equal(back["tau_s"], second["tau_s"])
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["summary.json", "timeseries.npz"]
     # a folder of the user's own files is never replaced, overwrite or not
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
-    with pytest.raises(ValueError, match=r"Result.save\(.*mine'\): .*holds no teleop_mj results.*overwrite=True"
+    with pytest.raises(ValueError, match=r"save\(.*mine'\): .*holds no teleop_mj results.*overwrite=True"
                                          " replaces only earlier results"):
-        first.save(tmp_path / "mine", overwrite=True)
+        tm.save(first, tmp_path / "mine", overwrite=True)
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["notes.txt"]
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
-    first.save(tmp_path / "new" / "nested")  # created with its parents
+    tm.save(first, tmp_path / "new" / "nested")  # created with its parents
     assert (tmp_path / "new" / "nested" / "summary.json").is_file()
 
 

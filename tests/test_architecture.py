@@ -132,6 +132,18 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
+# packages that must not import one another although the layers would allow it: (importer, imported)
+APART = (("physics", "control"),)  # the plant makes a Measurement (layer 1), it needs no controller
+
+
+def crossings(graph: dict[str, set[str]], apart=APART) -> list[str]:
+    """Every import of a module of ``b`` by a module of ``a`` for (a, b) in ``apart``, one line each."""
+    def inside(module: str, package: str) -> bool:
+        return module == f"teleop_mj.{package}" or module.startswith(f"teleop_mj.{package}.")
+    return [f"{m} imports {d}: {a}/ must import nothing from {b}/" for a, b in apart
+            for m, targets in sorted(graph.items()) if inside(m, a) for d in sorted(targets) if inside(d, b)]
+
+
 def problems(root: Path, table: dict[str, int]) -> list[str]:
     """Every breach of the order in the package under ``root``, one line each."""
     graph, private = imports(root)
@@ -143,7 +155,7 @@ def problems(root: Path, table: dict[str, int]) -> list[str]:
             if lm is not None and ld is not None and ld > lm:
                 out.append(f"{m} (layer {lm}) imports {d} (layer {ld}), a later layer")
     out += [f"import cycle: {', '.join(c)}" for c in cycles(graph)]
-    return out + private
+    return out + crossings(graph) + private
 
 
 # ------------------------------------------------------------------ the project
@@ -160,6 +172,17 @@ def test_the_one_line_order_is_the_numbered_layers():
     assert len(line) == len(by_layer), f"{DOC}: the one-line order has {len(line)} layers, the list {len(by_layer)}"
     for i, (names, listed) in enumerate(zip(line, by_layer), 1):
         assert set(names) <= set(listed), f"{DOC}: layer {i} of the one-line order names {names}, the list {listed}"
+
+
+def test_physics_imports_nothing_from_control():
+    graph, _ = imports(ROOT)
+    assert crossings(graph) == []
+    assert "teleop_mj.measurement" in graph["teleop_mj.physics.plant"]  # where its Measurement now comes from
+
+
+def test_result_imports_no_output():
+    graph, _ = imports(ROOT)
+    assert not [d for d in graph["teleop_mj.result"] if d.startswith("teleop_mj.outputs")]
 
 
 def test_nothing_imports_cli():
@@ -189,7 +212,7 @@ def _tree(tmp_path: Path, files: dict[str, str]) -> Path:
     return tmp_path
 
 
-TABLE = {"teleop_mj": 1, "low": 1, "mid": 2, "high": 3}
+TABLE = {"teleop_mj": 1, "low": 1, "mid": 2, "high": 3, "control": 2, "physics": 3}
 
 
 def test_the_checker_passes_an_ordered_tree(tmp_path):
@@ -211,6 +234,9 @@ def test_the_checker_passes_an_ordered_tree(tmp_path):
     ({"low.py": "from importlib import import_module\nimport_module('teleop_mj.high')\n", "high.py": ""},
      "teleop_mj.low (layer 1) imports teleop_mj.high (layer 3), a later layer"),
     ({"other.py": ""}, "teleop_mj.other has no layer in docs/architecture.md: add it to a layer"),
+    ({"control/__init__.py": "", "control/c.py": "", "physics/__init__.py": "",
+      "physics/plant.py": "def f():\n    from teleop_mj.control import c\n"},
+     "teleop_mj.physics.plant imports teleop_mj.control.c: physics/ must import nothing from control/"),
 ])
 def test_the_checker_finds_a_planted_breach(tmp_path, files, expected):
     root = _tree(tmp_path, {"__init__.py": "", **files})

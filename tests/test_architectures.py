@@ -6,8 +6,8 @@ import pytest
 
 from teleop_mj import metrics
 from teleop_mj.control.architectures import ARCHITECTURES, ArchGains, make_sites
-from teleop_mj.control.controller import Measurement
 from teleop_mj.control.sites import LocalReading, TwoSites
+from teleop_mj.measurement import Measurement
 from teleop_mj.network.channel import Link
 from teleop_mj.params import Nominal
 from teleop_mj.scenario import preset

@@ -10,7 +10,7 @@ import pytest
 
 from teleop_mj import metrics
 from teleop_mj.cli import main
-from teleop_mj.control.controller import Measurement
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics import geometry as G
 from teleop_mj.physics.plant import ContactLost, LiftPlant
 from teleop_mj.scenario import preset

@@ -5,8 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from teleop_mj.control.controller import METHODS, Measurement, make_controller
+from teleop_mj.control.controller import METHODS, make_controller
 from teleop_mj.control.observer import binomial_gains
+from teleop_mj.measurement import Measurement
 from teleop_mj.params import Observer
 from teleop_mj.scenario import preset
 

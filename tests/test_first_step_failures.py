@@ -19,6 +19,7 @@ import pytest
 from teleop_mj import health, metrics, runner
 from teleop_mj.cli import main
 from teleop_mj.errors import VideoError
+from teleop_mj.outputs.summary import save
 from teleop_mj.result import SIGNALS, Result
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
@@ -181,7 +182,7 @@ def test_the_consumers_take_a_result_of_no_sample(tmp_path):
     assert m["saturated_fraction"] is None and m["tau_s_total_variation"] is None
     assert health.check(r, m) == [f"the run failed ({r.message}): its metrics cover only the part before it stopped"]
     assert "| f_e_max_N | N | n/a |" in runner.table({"x": {"metrics": m, "realtime_factor": None}})
-    r.save(tmp_path / "saved")
+    save(r, tmp_path / "saved")
     back = Result.load(tmp_path / "saved")
     assert back.metrics() == m and np.array_equal(back.t, r.t)
 

@@ -140,7 +140,7 @@ def test_the_api_result_carries_the_warnings_the_cli_prints(tmp_path, capsys):
                if ln.startswith("teleop-mj: warning: endob: ")]
     assert printed == r.health == json.loads((out / "summary.json").read_text())["warnings"]
     # saved and loaded: as it was computed, not recomputed from a changed rule
-    assert r.save(tmp_path / "api")["warnings"] == r.health
+    assert tm.save(r, tmp_path / "api")["warnings"] == r.health
     back = tm.Result.load(tmp_path / "api")
     assert back.health == r.health
     summary = json.loads((tmp_path / "api" / "summary.json").read_text())

@@ -9,11 +9,11 @@ import re
 import numpy as np
 import pytest
 
-from teleop_mj.control.controller import Measurement
 from teleop_mj.control.registry import build
 from teleop_mj.engine import simulate
 from teleop_mj.engine.step import NOISE_BLOCK
 from teleop_mj.laws import rig
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics.geometry import L_M, L_S
 from teleop_mj.physics.plant import RANGE, LiftPlant
 from teleop_mj.result import SIGNALS

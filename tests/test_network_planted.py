@@ -11,9 +11,9 @@ import pytest
 
 from teleop_mj.analysis.spectra import welch
 from teleop_mj.control.architectures import ArchGains, make_sites
-from teleop_mj.control.controller import Measurement
 from teleop_mj.control.registry import links
 from teleop_mj.control.sites import LocalReading, PaperSite, TwoSites
+from teleop_mj.measurement import Measurement
 from teleop_mj.network.channel import Link
 from teleop_mj.params import Nominal
 from teleop_mj.scenario import preset

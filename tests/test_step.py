@@ -7,10 +7,10 @@ import types
 import numpy as np
 import pytest
 
-from teleop_mj.control.controller import Measurement
 from teleop_mj.engine import kernels as K
 from teleop_mj.engine.step import NOISE_BLOCK, Diverged, Sensors, check_state, log_row, next_row
 from teleop_mj.laws.rig import in_range
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, NEXT_COLUMNS
 from teleop_mj.scenario import preset

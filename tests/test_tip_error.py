@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from teleop_mj import metrics
-from teleop_mj.control.controller import BilateralTSM, Measurement, make_controller
+from teleop_mj.control.controller import BilateralTSM, make_controller
 from teleop_mj.control.nominal import NominalModel
+from teleop_mj.measurement import Measurement
 from teleop_mj.params import Nominal
 from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.result import SIGNALS, Result

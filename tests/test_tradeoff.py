@@ -11,7 +11,8 @@ import pytest
 
 from teleop_mj.analysis import tradeoff
 from teleop_mj.cli import main
-from teleop_mj.control.controller import Measurement, make_controller
+from teleop_mj.control.controller import make_controller
+from teleop_mj.measurement import Measurement
 from teleop_mj.engine import simulate
 from teleop_mj.scenario import preset
 

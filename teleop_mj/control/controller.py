@@ -12,13 +12,13 @@ teleop_mj.engine checks them before a run starts.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 from teleop_mj.control.nominal import NominalModel
 from teleop_mj.control.observer import ENDOB, binomial_gains, make_observer
 from teleop_mj.laws import observer as observer_law
 from teleop_mj.laws import tsm as tsm_law
+from teleop_mj.measurement import Measurement
 from teleop_mj.params import TSM
 
 METHODS = {
@@ -29,21 +29,6 @@ METHODS = {
 
 # Controller state the loop logs every step (read as attributes after ``step``)
 LOGGED = ("u_P", "u_F", "d_P_hat", "d_F_hat", "saturated")
-
-
-@dataclass(slots=True)
-class Measurement:
-    """One step's sensor readings: encoders [rad, rad/s], force sensors [N], contact switches."""
-
-    t: float = 0.0
-    q_m: float = 0.0
-    dq_m: float = 0.0
-    q_s: float = 0.0
-    dq_s: float = 0.0
-    f_h: float = 0.0
-    f_e: float = 0.0
-    contact_h: bool = False
-    contact_e: bool = False
 
 
 class Controller(Protocol):

@@ -30,7 +30,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from teleop_mj.control.controller import BilateralTSM, Measurement
+from teleop_mj.control.controller import BilateralTSM
+from teleop_mj.measurement import Measurement
 
 
 @dataclass(slots=True)

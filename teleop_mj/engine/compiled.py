@@ -31,7 +31,7 @@ import types as pytypes
 import mujoco
 import numpy as np
 
-from teleop_mj.control.controller import Measurement
+from teleop_mj.measurement import Measurement
 from teleop_mj.control.plugins import REMOTE_MAX, CompiledHalf, CompiledLaw, flatten, is_spec
 from teleop_mj.control.sites import AppliedSite, PaperSite, TwoSites
 from teleop_mj.engine import kernels as K

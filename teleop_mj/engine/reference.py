@@ -38,8 +38,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from teleop_mj.control.controller import Controller, Measurement, make_controller
+from teleop_mj.control.controller import Controller, make_controller
 from teleop_mj.engine.loop import Loop
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics.operator import desired_path  # the operator's input, not plant physics
 from teleop_mj.result import Result
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from teleop_mj.control.controller import Measurement
 from teleop_mj.laws.operator import path_end
 from teleop_mj.laws.rig import BOUNDS, compute_delay, in_range, measured
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics.plant import RANGE
 from teleop_mj.result import LOG_COLUMNS, Result
 

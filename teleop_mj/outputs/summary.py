@@ -1,7 +1,7 @@
 """A run's folder as files: timeseries.npz, summary.json (what the run was and measured), its artifacts.
 
-Below teleop_mj.result, so that ``Result.save`` writes the same folder as the command line
-(teleop_mj.runner) without importing the engines.
+``save`` writes a Result into a folder the way the command line does (teleop_mj.runner), without importing
+the engines; it is handed the result (teleop_mj.result is below outputs and never imports it).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 from teleop_mj import metrics
 from teleop_mj.errors import Interrupted
 from teleop_mj.outputs.artifacts import NONE, Artifacts, write_run_artifacts
-from teleop_mj.outputs.folders import write_json
+from teleop_mj.outputs.folders import OutputError, Staging, write_json
 from teleop_mj.version import __version__
 
 
@@ -101,3 +101,25 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
         summary["artifacts"] = made
     write_json(folder / "summary.json", summary)
     return summary
+
+
+def save(result, folder, *, overwrite: bool = False, command: str = "teleop_mj.api") -> dict:
+    """Write ``result``'s timeseries.npz and summary.json into ``folder``; returns the summary.
+
+    ``folder`` is created (with its parents), or may be an empty folder. A folder that holds files is
+    refused (ValueError) unless ``overwrite=True``, and even then it is replaced only if it holds an
+    earlier teleop_mj result (a summary.json, comparison.json or transparency.json), never anything
+    else: the CLI's ``--force``. The files are written beside or inside it first and replace the old
+    ones only once complete, so a failed save leaves the earlier result as it was.
+    Load it back with ``Result.load(folder)``.
+    """
+    folder = Path(folder)
+    where = f"save({str(folder)!r})"
+    if folder.is_dir() and any(folder.iterdir()) and not overwrite:
+        raise OutputError(f"{where}: the folder exists and is not empty: give a new folder, or overwrite=True"
+                          " to replace the result saved there")
+    try:
+        with Staging(folder, force=overwrite) as tmp:
+            return write_run(tmp, result, command=command)
+    except OutputError as exc:  # the CLI's wording: say it in the API's
+        raise OutputError(f"{where}: " + str(exc).removeprefix("--out ").replace("--force", "overwrite=True")) from None

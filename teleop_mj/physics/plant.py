@@ -29,11 +29,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from teleop_mj.control.controller import Measurement
 from teleop_mj.laws import plant as law
 from teleop_mj.laws.operator import Hand, base_path, excited_path
 from teleop_mj.laws.plant import LOST_BODY, LOST_HAND, LOST_NORMAL_Z
 from teleop_mj.laws.rig import BOUNDS
+from teleop_mj.measurement import Measurement
 from teleop_mj.physics import geometry
 from teleop_mj.physics.operator import excitation_of
 
