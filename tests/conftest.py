@@ -1,5 +1,10 @@
 """Fixtures shared by test files."""
 
+import contextlib
+import os
+import signal
+import subprocess
+
 import pytest
 
 from teleop_mj.physics import geometry as G
@@ -15,3 +20,16 @@ def thin_plate():
         plant.depth_holds["body"] = G.depth_holds(tuple(g.size))
         plant.reset()
     return plant_it
+
+
+@pytest.fixture
+def started():
+    """The processes a test starts (append each Popen, started with start_new_session=True so that it leads
+    its own process group): killed with everything they started (workers, resource tracker) whatever the
+    test's outcome, and reaped."""
+    procs: list[subprocess.Popen] = []
+    yield procs
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()

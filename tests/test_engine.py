@@ -106,8 +106,10 @@ def _bit_identical(sc, method, seed=3):
         assert np.array_equal(getattr(pc.data, field), getattr(pp.data, field)), field
     assert np.array_equal(pc.model.dof_armature, pp.model.dof_armature)
     assert (pc.k, pc.t) == (pp.k, pp.t)
-    # not a run of zeros: the contacts closed (so did the force loop) and the torques moved
-    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0 and rp["d_F_hat"].std() >= 0
+    # not a run of zeros: the contacts closed (so did the force loop), the torques moved, and so did the force
+    # observer's estimate, where there is one (baseline has none: d_F_hat = 0 throughout)
+    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0
+    assert (rp["d_F_hat"].std() > 0) == (method != "baseline"), method
     assert_excited(rp)
     return rp
 
@@ -240,8 +242,14 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
 def test_summary_json_names_the_engine_and_its_compile_time():
     r = simulate(LIFT.replace({"sim.duration": 0.01}), "endob")
     s = json.loads(json.dumps(summarize(r, command="test")))
-    assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"] and s["engine"]["compile_s"] >= 0
+    assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"]
+    assert s["engine"]["compile_s"] == r.engine["compile_s"] and s["engine"]["jit"] == r.engine["jit"]
+    # the first compiled run of a process compiles or loads from numba's cache, and says how long that took;
+    # a run after it finds the kernels in the process (earlier tests may have been that first run)
     assert s["engine"]["jit"] in ("compiled", "cached", "loaded")
+    assert (s["engine"]["compile_s"] > 0) == (s["engine"]["jit"] != "loaded")
+    again = simulate(LIFT.replace({"sim.duration": 0.01}), "endob").engine
+    assert (again["jit"], again["compile_s"]) == ("loaded", 0.0)
     assert s["parameters"]["sim"]["engine"] == "auto"
 
 

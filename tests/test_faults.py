@@ -144,18 +144,6 @@ HANG = 600.0  # s
 LONG = ["--duration", "1000", "--set", "operator.cycles=100", "--set", "sim.log_every=100"]
 
 
-@pytest.fixture
-def started():
-    """The processes a test starts, each in its own process group: killed with everything they started
-    whatever the test's outcome."""
-    procs: list[subprocess.Popen] = []
-    yield procs
-    for proc in procs:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-
-
 class OnTerminal:
     """``python -m teleop_mj ARGS`` with stderr on a pseudo-terminal, so that it draws its progress
     bars: a test waits for a bar to show a run mid-way, not for some seconds."""

@@ -126,7 +126,7 @@ def test_the_allowed_margin_has_no_overshoot_and_no_oscillation(r):
     """Every o T up to max_pole_step(r) = min(1, 2/r): pole 1 - o T >= 0, peak error exactly the initial one
     (the continuous observer's); 5% beyond it (r >= 3) the error overshoots, as at the first step 1 - r o T."""
     x_max = max_pole_step(r)
-    assert x_max == min(1.0, 2.0 / r) and 1.0 - x_max >= 0.0
+    assert x_max == min(1.0, 2.0 / r)  # so the pole 1 - o T >= 0
     for f in np.linspace(0.01, 1.0, 40):
         assert _transient_by_iteration(f * x_max, r) <= 1.0 + 1e-12, f
     if r >= 3:

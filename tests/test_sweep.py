@@ -192,18 +192,6 @@ def test_summary_figure_lines_and_heat_map(tmp_path, capsys):
     assert "not in the table" in figure.draw(one, header[:-1], rows, tmp_path / "x.png")
 
 
-@pytest.fixture
-def started():
-    """The sweeps a test starts, each in its own process group: killed with everything they started
-    (workers, resource tracker) whatever the test's outcome."""
-    procs: list[subprocess.Popen] = []
-    yield procs
-    for proc in procs:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-
-
 def _start(f: Path, out: Path, started: list, workers: int = 2) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     proc = subprocess.Popen([sys.executable, "-m", "teleop_mj.sweep", "sweep", str(f), "--out", str(out),

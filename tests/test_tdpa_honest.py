@@ -200,10 +200,10 @@ def test_estimates_a_controller_cannot_have_read_n_a():
     base, endob = metrics.compute(simulate(short, "baseline")), metrics.compute(simulate(short, "endob"))
     keys = [k for k in base if k.startswith(("d_P_est_rms_", "d_F_est_rms_"))]
     assert keys and all(base[k] is None for k in keys)
-    assert endob["d_P_est_rms_after_1s"] is None  # a 0.3 s run has no t >= 1 s window
-    assert endob["d_P_est_rms_steady"] is None or endob["d_P_est_rms_steady"] >= 0
-    e = simulate(short.replace({"sim.duration": 1.2}), "endob")
-    assert metrics.compute(e)["d_P_est_rms_after_1s"] is not None
+    # a 0.3 s run has no t >= 1 s window, so neither has the steady one (inside it)
+    assert endob["d_P_est_rms_after_1s"] is None and endob["d_P_est_rms_steady"] is None
+    e = metrics.compute(simulate(short.replace({"sim.duration": 1.2}), "endob"))
+    assert e["d_P_est_rms_after_1s"] > 0  # there is a window now, and the observer's estimate is not exact
 
 
 def test_cap_fractions_are_n_a_with_tdpa_off():
