@@ -159,6 +159,26 @@ def test_compiled_channel_across_blocks_of_draws():
     assert rp.channel["backward"]["sent"] > BLOCK
 
 
+@pytest.mark.parametrize("method, log_every", [("endob", 1), ("endob", 3), ("endob-applied", 3), ("pf", 1)])
+def test_a_duration_that_ends_inside_a_control_period_ends_alike_on_both_engines(method, log_every):
+    """0.2537 s at dt = 1e-4 s with a control period of 10 physics steps: 2537 physics steps, 254 control steps
+    (docs/model_notes.md, "One loop"), the last one holding its torques for the 7 physics steps left; the log
+    has ceil(254 / log_every) samples, the last at control step log_every * (samples - 1). Both engines end on
+    the same physics step, with the same last partial period's state."""
+    sc = LIFT.replace({"sim.duration": 0.2537, "sim.control_every": 10, "sim.log_every": log_every, **DELAY})
+    (rc, pc), (rp, pp) = _both(sc, method)
+    assert rp.status == rc.status == "ok"
+    _assert_identical(rc, rp)
+    for field in ("qpos", "qvel", "qacc", "sensordata", "ctrl", "qfrc_applied"):
+        assert np.array_equal(getattr(pc.data, field), getattr(pp.data, field)), field
+    n_control = 254
+    samples = -(-n_control // log_every)
+    assert pc.k == pp.k == rp.steps == 2537 and pp.t == pytest.approx(0.2537, abs=1e-12)
+    assert len(rp.t) == samples
+    assert rp.t[-1] == pytest.approx(log_every * (samples - 1) * 1e-3, abs=1e-12)
+    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0
+
+
 def test_a_diverged_run_stops_alike_on_both_engines():
     """The range check in compiled code: same message, same partial arrays, status diverged."""
     (rc, _), (rp, _) = _both(LIFT.replace({"contact.K_e": 1e11, "sim.duration": 2.0}), "endob")
