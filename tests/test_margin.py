@@ -40,6 +40,25 @@ def test_a_pass_above_a_failing_delay_does_not_make_a_margin():
     assert margin.cell(row) == "1.2 ms (passes again at 12 ms)"
 
 
+def test_the_checks_below_the_boundary_are_probed_in_order_and_a_failing_one_moves_it():
+    """The exact probes of a run that fails at 7-29 steps and passes again at 30-60 (hi = 100): 0, 100, then the
+    bisection 50 75 62 56 59 60 61 (lands on 60), then the checks below 60 in increasing order until one fails
+    (1 2 5 pass, 10 fails), then the bisection between the largest pass below 10 (5) and 10: 7 fails, 6 passes."""
+    found = margin.largest_passing(lambda n: n < 7 or 30 <= n <= 60, 100)
+    assert [n for n, _ in found["probes"]] == [0, 100, 50, 75, 62, 56, 59, 60, 61, 1, 2, 5, 10, 7, 6]
+    assert (found["largest"], found["smallest_failing"], found["largest_seen"]) == (6, 7, 60)
+    # a monotone run: every check below the boundary (37) is probed once, in order, none at or above it, and a
+    # check the bisection already probed is not probed again
+    found = margin.largest_passing(lambda n: n <= 37, 1000)
+    bisection = [0, 1000, 500, 250, 125, 62, 31, 46, 38, 34, 36, 37]
+    assert [n for n, _ in found["probes"]] == bisection + [1, 2, 5, 10, 20]
+    assert found["monotone"] and found["largest"] == 37
+    # the checks are the ones given, sorted; a failing check's new boundary is below it
+    found = margin.largest_passing(lambda n: n < 3 or 8 <= n, 20, checks=(40, 8, 3, 1))
+    assert [n for n, _ in found["probes"]] == [0, 20, 1, 3, 2]
+    assert (found["largest"], found["smallest_failing"], found["monotone"]) == (2, 3, False)
+
+
 def test_the_probe_has_equal_delays_of_whole_control_steps():
     sc = preset("lift").replace({"sim.control_every": 2})
     p = margin.probe_scenario(sc, 7, tdpa=True, compute_delay=1, duration=3.0)
@@ -76,6 +95,48 @@ class Fake:
 def test_the_verdict_applies_each_criterion(fake, passes, text):
     ok, why, _ = margin.verdict(fake, margin.Criteria())
     assert ok is passes and text in why
+
+
+@pytest.mark.parametrize("fake, why", [
+    (Fake(status="diverged"), "diverged: why"),
+    (Fake(lifts=0), "no lift: s_e_max 0.15 m (needs >= 0.05 m)"),
+    (Fake(s_e_max_m=0.01), "no lift: s_e_max 0.01 m (needs >= 0.05 m)"),
+    (Fake(e_P_tip_rms_lifted=0.02), "e_P_tip_rms_lifted = 0.02 m (needs <= 0.01 m)"),
+    (Fake(e_F_rms_lifted=6.0), "e_F_rms_lifted = 6 N (needs <= 5 N)"),
+    (Fake(e_F_rms_lifted=None), "e_F_rms_lifted = None N (needs <= 5 N)"),
+    (Fake(e_P_tip_rms_lifted=0.02, e_F_rms_lifted=6.0), "e_P_tip_rms_lifted = 0.02 m (needs <= 0.01 m)"),
+    (Fake(), "lifts 0.15 m, RMS e_P_tip 0.001 m, RMS e_F 1 N"),
+])
+def test_the_verdict_says_which_criterion_failed_with_its_value_and_limit(fake, why):
+    assert margin.verdict(fake, margin.Criteria())[1] == why
+
+
+def test_each_row_reports_the_reason_of_its_first_failing_probe(monkeypatch):
+    """margin_row on a fake engine whose RMS e_P_tip grows 2.1 mm per step of one-way delay: passes to 4 steps,
+    fails from 5; the row's why_failed is the verdict at 5 steps (not at the bisection's other failures), and a
+    run that passes again above a failure reports the failure the checks found."""
+    import teleop_mj.engine
+
+    def fake(e_P_tip):
+        def simulate(sc, name, seed=0):
+            f = Fake(e_P_tip_rms_lifted=e_P_tip(round(sc.channel.delay / T)))
+            f.engine = {"name": "fake"}
+            return f
+        return simulate
+
+    sc = preset("lift")
+    T = sc.sim.dt * sc.sim.steps_per_control
+    job = (sc, "pp", False, 0, {}, 1.0, 40, 0)
+    monkeypatch.setattr(teleop_mj.engine, "simulate", fake(lambda m: 0.0021 * m))
+    row = margin.margin_row(job)
+    assert (row["one_way_steps"], row["rtt_first_fail_s"]) == (4, pytest.approx(10 * T))
+    assert row["why_failed"] == "e_P_tip_rms_lifted = 0.0105 m (needs <= 0.01 m)"
+    assert row["zero_delay"]["passed"] and row["zero_delay"]["one_way_steps"] == 0
+    # fails at 5-19 (1.05 cm and up), passes from 20 (a fake limit cycle); bisection alone lands on 40 (passes)
+    monkeypatch.setattr(teleop_mj.engine, "simulate", fake(lambda m: 0.0021 * m if 5 <= m < 20 else 1e-3))
+    row = margin.margin_row(job)
+    assert (row["one_way_steps"], row["monotone"], row["rtt_largest_passing_s"]) == (4, False, pytest.approx(80 * T))
+    assert row["why_failed"] == "e_P_tip_rms_lifted = 0.0105 m (needs <= 0.01 m)"
 
 
 def test_a_saturated_run_fails_the_verdict():
