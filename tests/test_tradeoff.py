@@ -95,6 +95,20 @@ def test_two_port_energy_is_zero_for_the_ideal_teleoperator_and_counts_what_it_g
     assert E[0] == 0.0 and E[-1] == pytest.approx(-32.0 * 0.002, rel=1e-12) and np.all(np.diff(E) < 0)
 
 
+def test_two_port_energy_holds_each_sample_s_forces_over_the_next_sample_when_they_change():
+    """Forces that change from sample to sample: each sample's f_h and f_e act over the step to the next sample
+    (held, not averaged, not the next sample's), with the master-scaled alpha beta on the body's power. By hand,
+    alpha beta = 0.008: P_0 = 10 * 1 mm - 0.008 * 1000 * 5 mm = -0.03 J, P_1 = 30 * 2 mm - 0.008 * 2000 * 10 mm
+    = -0.10 J, P_2 = 50 * (-1 mm) - 0.008 * 4000 * (-5 mm) = 0.11 J."""
+    r = Sig(t=np.arange(4) * DT, scenario=SimpleNamespace(teleop=SimpleNamespace(alpha=0.2, beta=0.04)),
+            signals={"s_m_tip": np.array([0.0, 1e-3, 3e-3, 2e-3]), "f_h": np.array([-10.0, -30.0, -50.0, -70.0]),
+                     "s_s_tip": np.array([0.0, 5e-3, 1.5e-2, 1e-2]), "f_e": np.array([1e3, 2e3, 4e3, 8e3])})
+    np.testing.assert_allclose(tradeoff.two_port_energy(r), [0.0, -0.03, -0.13, -0.02], rtol=1e-12, atol=1e-15)
+    # the last sample's forces act over no step: changing them changes nothing
+    r.signals["f_h"][-1], r.signals["f_e"][-1] = 1e6, -1e6
+    np.testing.assert_allclose(tradeoff.two_port_energy(r), [0.0, -0.03, -0.13, -0.02], rtol=1e-12, atol=1e-15)
+
+
 def test_a_pass_above_the_margin_is_no_survival():
     t100 = {"name": "100 ms", "compute_delay": 0, "rtt_s": 0.1}
     row = {"rtt_margin_s": 0.0102, "targets": {"100 ms": {"passed": True}}}
