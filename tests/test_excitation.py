@@ -106,6 +106,44 @@ def _slow(op, t):
     return w * sum(ex.line_amp / k * math.sin(2 * math.pi * k * op.exc_f_lo * tau + phi[k - 1]) for k in range(1, K + 1))
 
 
+@pytest.mark.parametrize("kind", ["multisine", "chirp"])
+def test_a_table_from_a_later_step_is_the_same_rows_of_the_table_from_0(kind):
+    """Excitation.table(dt, n, k0): rows k0 .. k0 + n - 1, bit for bit the rows of the table from step 0, across
+    the blocks it is built in (k0 and n not multiples of TABLE_BLOCK) and from a step other than 0."""
+    from teleop_mj.physics.operator import TABLE_BLOCK
+
+    op = LIFT.replace({"operator.excitation": kind, "operator.exc_t0": 0.05, "operator.exc_fade": 0.1,
+                       "operator.exc_sweep": 1.5, "operator.exc_f_lo": 2.0, "operator.exc_f_hi": 40.0}).operator
+    ex, dt = Excitation(op), 1e-4
+    k0, n = 5 * TABLE_BLOCK // 4 + 3, TABLE_BLOCK + 123
+    full = ex.table(dt, k0 + n)
+    part = ex.table(dt, n, k0)
+    assert np.array_equal(part, full[k0:])
+    assert np.array_equal(ex.table(dt, 1, k0 + 7)[0], full[k0 + 7])
+    assert np.abs(part[:, 0]).max() > 0.5 * op.exc_amp  # the rows compared are excited ones
+
+
+def test_past_its_table_the_plant_reads_the_excitation_at_its_own_step():
+    """A plant stepped past sim.duration (a Gymnasium episode can be) computes each row beyond the run's
+    table at its own step: s_h^r is the paper's path plus x(k dt) at every step, before and after the table's end."""
+    sc = LIFT.replace({"sim.duration": 0.01, "operator.excitation": "multisine", "operator.exc_t0": 0.0,
+                       "operator.exc_fade": 0.002, "operator.exc_f_lo": 20.0, "operator.exc_f_hi": 200.0})
+    p = LiftPlant(sc)
+    n_table = len(p.excitation)
+    assert n_table == 101
+    ex, op, dt = Excitation(sc.operator), sc.operator, sc.sim.dt
+    got = []
+    for _ in range(160):
+        p.advance(0.0, 0.0)
+        got.append((p.k, p.s_h_ref))
+    ks = np.array([k for k, _ in got])
+    want = np.array([base_path(op, k * dt)[0] for k in ks]) + ex.at(ks * dt)[:, 0]
+    assert ks[-1] > n_table + 50
+    np.testing.assert_allclose([s for _, s in got], want, rtol=0, atol=1e-15)
+    late = ks >= n_table
+    assert np.abs(ex.at(ks[late] * dt)[:, 0]).max() > 0.5 * op.exc_amp  # excited beyond the table too
+
+
 def test_the_table_is_the_excitation_at_each_physics_step():
     """Row k of the table both engines read is x(k dt), against the signal written out the slow way."""
     sc = LIFT.replace({"sim.duration": 0.3, "operator.excitation": "multisine", "operator.exc_t0": 0.05,
