@@ -1,31 +1,12 @@
-"""Wave variables: the transform's energy identity and a delayed wave channel's stored energy (closed form)."""
+"""Wave variables over the network: the impedance a scenario sets, and a delayed wave channel's stored energy
+(closed form). The transform itself: tests/laws/test_wave.py."""
 
 import math
 
-import numpy as np
 import pytest
 
 from teleop_mj.network.channel import Link
-from teleop_mj.network.wave import check_impedance, master_end, power_pair, slave_end, waves
-
-
-@pytest.mark.parametrize("b", [0.3, 1.0, 500.0])
-def test_energy_identity_and_inverse(b):
-    rng = np.random.default_rng(1)
-    for F, v in rng.normal(size=(50, 2)) * (30.0, 0.1):
-        u, w = waves(F, v, b)
-        assert u * u - w * w == pytest.approx(2.0 * F * v, rel=1e-12, abs=1e-12)
-        F2, v2 = power_pair(u, w, b)
-        assert (F2, v2) == pytest.approx((F, v), rel=1e-12, abs=1e-12)
-
-
-def test_ends_solve_the_transform():
-    b, v, w = 40.0, 0.07, -1.3
-    F, u = master_end(v, w, b)
-    assert waves(F, v, b) == pytest.approx((u, w))
-    u, F_s = 2.1, 12.0
-    v_s, w = slave_end(u, F_s, b)
-    assert waves(F_s, v_s, b) == pytest.approx((u, w))  # power out of the channel: F_s v_s
+from teleop_mj.network.wave import check_impedance, master_end, slave_end
 
 
 @pytest.mark.parametrize("b", [0.0, -1.0, math.inf, math.nan])

@@ -198,3 +198,48 @@ def test_a_payload_wider_than_the_state_is_refused():
     link = Link(delay=0.0, jitter=0.0, loss=0.0, every=1, period=1e-3)
     with pytest.raises(ValueError, match="at most 8 floats"):
         link.reset(floats=law.PAYLOAD_MAX + 1)
+
+
+# ------------------------------------------------------------------ the receive and hold rules, by hand
+def _link(delay, jitter=0.0, *, period=1e-3, every=1, random=False):
+    from array import array
+
+    L = array("d", [0.0]) * law.size(delay, jitter, period, 1, random)
+    law.init(L, delay, jitter, period, every, 1, random)
+    return L
+
+
+def test_a_fixed_delay_is_rounded_up_and_the_packet_held_until_a_newer_one():
+    """2.5 control periods: each packet arrives 3 steps after it was sent (never early), and is held (age 3, 4,
+    ...) until the next one arrives; every 2nd step a packet: the ages run 3, 4, 3, 4."""
+    L = _link(2.5e-3, every=2)
+    got = []
+    for j in range(12):
+        law.push(L, j, (float(j),))
+        arrived = law.pull(L, j)
+        got.append((arrived, law.held_step(L), law.age_steps(L, j), L[law.HELD] if law.held_step(L) >= 0 else None))
+    assert [g[1] for g in got] == [-1, -1, -1, 0, 0, 2, 2, 4, 4, 6, 6, 8]
+    assert [g[2] for g in got] == [-1, -1, -1, 3, 4, 3, 4, 3, 4, 3, 4, 3]
+    assert [g[0] for g in got] == [False, False, False] + [True, False] * 4 + [True]
+    assert all(g[3] == g[1] for g in got if g[1] >= 0)  # the payload is the held packet's
+    assert law.steps(3e-3, 1e-3) == 3 and law.steps(3.0001e-3, 1e-3) == 4  # a whole delay is not rounded up
+
+
+def test_an_overtaken_packet_is_dropped_on_arrival_and_a_lost_one_never_arrives():
+    """Jitter draws by hand: packet 0 takes 5 steps, packet 1 one step, packet 2 is lost, packet 3 two steps.
+    Packet 1 is held from step 2; packet 0, arriving at step 5, is older: dropped late; packet 3 arrives at
+    step 5 too, after it in the order sent, and is kept (newer). Packets 4-6 are lost."""
+    L = _link(0.0, 5e-3, random=True)
+    for seq, J in enumerate((5e-3, 1e-3, law.LOST, 2e-3, law.LOST, law.LOST, law.LOST)):
+        L[law.draw_at(L, seq)] = J
+    held = []
+    for j in range(7):
+        law.push(L, j, (10.0 + j,))
+        law.pull(L, j)
+        held.append(law.held_step(L))
+        if j == 2:
+            assert L[law.LOST_NOW] == 1.0
+    assert held == [-1, -1, 1, 1, 1, 3, 3] and L[law.HELD] == 13.0
+    assert (L[law.LOST_N], L[law.DROPPED]) == (4.0, 1.0)
+    # kept packets by their realised delay in steps: packet 1 (1 step), packet 3 (2 steps)
+    assert L[law.HIST + 1] == 1.0 and L[law.HIST + 2] == 1.0 and L[law.KEPT] == 2.0
