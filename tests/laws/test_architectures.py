@@ -82,6 +82,21 @@ def test_the_torque_is_clipped_at_tau_max():
     assert A.torque(c, 0.0, 0.0, 1.0) == (0.5 + 0.5, 0.0)
 
 
+def test_the_pp_pf_master_sends_its_tip_and_feels_minus_beta_times_the_force_received():
+    """Sends (s_m, ds_m) = (l q, l dq); F_c = -(beta F_rx + a v) with TDPA's damping a, then the local damper B_m;
+    before the first packet it feels nothing."""
+    c = half(True)
+    s = A.zero(A.ForceMaster)
+    assert A.fm_send(c, s, 0.1, 0.2, -30.0)[0] == (c.l * 0.1, c.l * 0.2)
+    v = c.l * 0.2
+    tau, s2 = A.fm_step(c, s, 0.1, 0.2, -30.0, True, (400.0,), 2.0, 0.0)
+    assert s2.F_c == pytest.approx(-(c.beta * 400.0 + 2.0 * v), rel=1e-15)
+    assert tau == pytest.approx(c.b_q * 0.1 + c.b_dq * 0.2 + c.g_n + c.l * (s2.F_c - c.B_m * v), rel=1e-15)
+    assert A.fm_step(c, s, 0.1, 0.2, -30.0, False, (400.0,), 0.0, 0.0)[1].F_c == -0.0
+    p_in, p_out, F, v_p, _ = A.fm_port(c, s, 0.1, 0.2, -30.0, True, (400.0,))
+    assert (F, v_p) == (c.beta * 400.0, v) and (p_in, p_out) == (F * v, 0.0)
+
+
 def test_pf_slave_tracks_the_master_scaled_and_feeds_k_ff_of_its_force_forward():
     """pf slave: F_c = K_s (x_m / alpha - l q) + D_s (v_m / alpha - l dq), torque with k_ff f_e (k_ff = 0.7)."""
     c = half(False)

@@ -71,6 +71,8 @@ def test_the_drift_compensation_spends_no_more_than_the_surplus():
     assert s.dv_drift == pytest.approx(-0.1, rel=1e-15) and s.E_pc == pytest.approx(2.0 * 0.1 * T, rel=1e-12)
     s = tdpa.step(c, tdpa.ZERO, 0.0, 0.0, -2.0, 0.0, 5e-5, 0.01)  # the pull takes energy: F dv_d T = 0.2 mJ > W
     assert s.dv_drift == pytest.approx(-0.1 * 5e-5 / 2e-4, rel=1e-12) and s.W == pytest.approx(0.0, abs=1e-18)
+    s = tdpa.step(c, tdpa.ZERO, 0.0, 0.0, -2.0, 0.0, 1.5e-4, 0.01)  # a surplus between half and all of it
+    assert s.dv_drift == pytest.approx(-0.1 * 1.5e-4 / 2e-4, rel=1e-12) and s.W == pytest.approx(0.0, abs=1e-18)
 
 
 def test_split_puts_positive_power_in_and_negative_out():
