@@ -15,17 +15,10 @@ LIFT = preset("lift")
 
 
 def test_none_is_the_papers_path_exactly():
+    """No excitation: the desired path is the law's paper path itself (its closed form: tests/laws/test_operator.py)."""
     op = Operator()
     for t in (0.0, 0.3, 4.999, 5.0, 7.2, 10.0, 12.0):
-        A, T = op.s_ref_amp, op.t_turn
-        if t < T:
-            want = (A - A * math.exp(-t), A * math.exp(-t), -A * math.exp(-t))
-        elif t < 2 * T:
-            e = A * math.exp(t - 2 * T)
-            want = (A - e, -e, -e)
-        else:
-            want = (0.0, 0.0, 0.0)
-        assert desired_path(op, t) == want == base_path(op, t)
+        assert desired_path(op, t) == base_path(op, t)
 
 
 def test_none_leaves_a_run_bit_identical_whatever_the_other_excitation_keys():

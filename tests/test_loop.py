@@ -102,14 +102,9 @@ def test_each_path_applies_the_torques_computed_compute_delay_steps_before(path)
 
 
 def test_the_rigs_range_is_the_documented_one_and_the_one_checked():
+    """The documented range is the plant's and the law's; the law checks it, bounds included:
+    tests/laws/test_rig.py."""
     assert {n: RANGE[n][:2] for n in RANGE} == SPEC == rig.BOUNDS
-    mid = {"q_m": 0.0, "q_s": 0.0, "s_h": 0.0, "s_e": 0.5, "dq_m": 0.0, "dq_s": 0.0, "f_h": -1.0, "f_e": 1.0,
-           "tau_m": 0.0, "tau_s": 0.0}
-    order = tuple(rig.BOUNDS)  # in_range's arguments
-    for name, (lo, hi) in SPEC.items():
-        for value, inside in ((lo, True), (hi, True), (math.nextafter(lo, -math.inf), False),
-                              (math.nextafter(hi, math.inf), False), (math.nan, False)):
-            assert rig.in_range(*(value if n == name else mid[n] for n in order)) is inside, (name, value)
 
 
 DIVERGING = preset("lift").replace({"contact.K_e": 1e11, "sim.duration": 2.0})
