@@ -31,7 +31,7 @@ from teleop_mj.control.controller import METHODS
 from teleop_mj.errors import (Interrupted, ResultsNotPlaced, VideoError, clear_stop, request_stop, set_debug,
                               stop_requested)
 from teleop_mj.outputs.folders import OutputError, check_out
-from teleop_mj.progress import Progress, wanted as progress_wanted
+from teleop_mj.progress import CompileStopped, Progress, set_notices, wanted as progress_wanted
 from teleop_mj.version import __version__
 from teleop_mj.usage import (EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_NO_VIDEO, EXIT_NOT_PLACED, EXIT_OK,
                              BadInput, Parser)
@@ -86,7 +86,7 @@ def _seed(text: str) -> int:
     return v
 
 
-def _scenario_options(p: argparse.ArgumentParser) -> None:
+def _scenario_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--scenario", default="lift", metavar="NAME|FILE",
                    help=f"preset ({', '.join(scenario_mod.PRESETS)}) or a .toml file that starts from its"
                         " `preset = NAME` (lift if the file names none) and overrides [section] keys (default: lift)")
@@ -99,7 +99,7 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
                         " Precedence, last wins: preset < .toml file < --set < --duration/--dt")
     p.add_argument("--seed", type=_seed, default=0, metavar="N",
                    help="seed (>= 0) of the run's random generator (sensor noise; default 0)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<scenario>-<controller>-<time>/)")
+    p.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default {default_out})")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out folder")
     p.add_argument("--no-video", action="store_true", help="do not render video.mp4")
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
@@ -117,7 +117,8 @@ def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spawn", action="store_true", help="also stream the recording to a new Rerun viewer")
     p.add_argument("--connect", metavar="URL", help="also stream the recording to a running Rerun viewer"
                    " (e.g. rerun+http://127.0.0.1:9876/proxy)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary table")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary table, no notice while numba"
+                   " compiles")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,12 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     run = sub.add_parser("run", help="simulate one scenario with one controller")
-    _scenario_options(run)
+    _scenario_options(run, "runs/<scenario>-<controller>-<time>/")
     run.add_argument("--controller", default="endob", metavar="NAME|SPEC",
                      help="bilateral controller (default endob): a built-in name, an installed plugin, module:factory or"
                           " file.py:factory (see `teleop-mj controllers`)")
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario and tabulate their metrics")
-    _scenario_options(cmp_)
+    _scenario_options(cmp_, "runs/<scenario>-compare-<time>/")
     cmp_.add_argument("--controllers", default=",".join(METHODS), metavar="A,B,...",
                       help=f"comma-separated controllers, built-in or your own (default {','.join(METHODS)})")
     sub.add_parser("scenarios", help="list the presets and every settable key with unit and default")
@@ -209,7 +210,7 @@ def cmd_run(args, argv) -> int:
     progress = Progress(f"{sc.name}/{args.controller}") if show else None
     with _shown_if_not_placed(args.quiet), _internal_errors():
         summary = runner.run(sc, args.controller, out=out, force=args.force, seed=args.seed,
-                             command=runner.command_line(argv), art=art, progress=progress)
+                             command=runner.command_line(argv), art=art, progress=progress, started=_started())
     _report({args.controller: summary}, str(out), quiet=args.quiet)
     return _exit_for([summary])
 
@@ -230,13 +231,15 @@ def cmd_compare(args, argv) -> int:
     art = resolve_artifacts(args)
 
     def on_done(c, s):
-        if not args.quiet:
-            print(f"{c}: done in {s['wall_s']:.1f} s", file=sys.stderr)
+        if not args.quiet and s["status"] != "interrupted":  # a stopped run is said once, by the stop's line
+            print(f"{c}: {'done' if s['status'] == 'ok' else s['status']} in {s['sim_wall_s']:.1f} s of simulation"
+                  f" ({s['command_wall_s']:.1f} s since the command started)", file=sys.stderr)
 
     try:
         with _shown_if_not_placed(args.quiet), _internal_errors():
             summaries = runner.compare(sc, controllers, out=out, force=args.force, seed=args.seed,
-                                       command=runner.command_line(argv), art=art, on_done=on_done)
+                                       command=runner.command_line(argv), art=art, on_done=on_done,
+                                       started=_started())
     except (KeyboardInterrupt, Interrupted) as exc:  # what was saved is in place: show it, then stop
         _report(getattr(exc, "summaries", {}), str(out), quiet=args.quiet)
         raise
@@ -276,9 +279,35 @@ def _exit_for(summaries: list[dict]) -> int:
     return code
 
 
+_start = {"t": None}  # when this command began (time.time()): summary.json's command_wall_s
+
+
+def _process_start() -> float:
+    """time.time() at which this process started (Linux: /proc; elsewhere: now, when main begins)."""
+    import os
+    import time
+
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return time.time() - (uptime - ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return time.time()
+
+
+def _started() -> float | None:
+    return _start["t"]
+
+
 def main(argv: list[str] | None = None) -> int:
+    import time
+
+    # the process's own command (teleop-mj, python -m teleop_mj): timed from the process's start; main(argv)
+    # called by a process doing other things (a test, a notebook): from now
+    _start["t"] = _process_start() if argv is None else time.time()
     argv = list(sys.argv[1:] if argv is None else argv)
     clear_stop()
+    set_notices(True)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, request_stop) if main_thread else None
     debug = "--debug" in argv  # anywhere: before or after the subcommand
@@ -287,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args([a for a in argv if a != "--debug"] if debug else argv)
         debug = debug or args.debug
         set_debug(debug)
+        set_notices(not getattr(args, "quiet", False))
         if args.command == "scenarios":
             print(scenario_mod.describe())
             return EXIT_OK
@@ -320,7 +350,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     except (KeyboardInterrupt, Interrupted) as exc:
         name = getattr(exc, "signal_name", "SIGINT")
-        print(f"teleop-mj: interrupted by {name}; what was saved before is kept", file=sys.stderr)
+        if isinstance(exc, CompileStopped):  # before the run began: nothing of it exists
+            print(f"teleop-mj: {exc}; nothing was saved, numba's cache keeps what it finished", file=sys.stderr)
+        else:
+            print(f"teleop-mj: interrupted by {name}; what was saved before is kept", file=sys.stderr)
         return EXIT_INTERRUPTED.get(name, 130)
     finally:
         if previous is not None:

@@ -31,6 +31,44 @@ WINDOW_MARGIN = 0.4  # s
 TURN_EXCLUSION = 0.3  # s
 
 
+# The unit of every metric (summary.json's ``units``, the CLI's table): the one table; "-" for counts and
+# fractions. tests/test_metric_units.py fails on a metric computed here without a unit.
+UNITS = {
+    "lift_off_s": "s", "touch_down_s": "s", "lifts": "-", "lift_offs_s": "s", "touch_downs_s": "s",
+    "lifted_window_s": "s", "e_P_settle_s": "s", "e_F_settle_s": "s", "s_e_max_m": "m", "f_e_max_N": "N",
+    "f_h_min_N": "N", "tau_m_absmax": "N m", "tau_s_absmax": "N m", "tau_m_total_variation": "N m",
+    "tau_s_total_variation": "N m", "saturated_fraction": "-",
+    # per operator cycle (``cycles``: a list of these)
+    "cycles": "-", "cycle": "-", "start_s": "s",
+    # teleop_mj.network.metrics: the two sites' network
+    "rx_age_max_m_s": "s", "rx_age_max_s_s": "s", "lost_ms": "-", "lost_sm": "-", "E_net_min_J": "J",
+    "E_net_final_J": "J", "E_step_max_J": "J", "tdpa_active_fraction_m": "-", "tdpa_active_fraction_s": "-",
+    "tdpa_capped_fraction_m": "-", "tdpa_capped_fraction_s": "-",
+}
+# metrics computed per window (``<name>_<window>``)
+WINDOWED_UNITS = {"e_P_max": "m", "e_P_rms": "m", "e_P_tip_max": "m", "e_P_tip_rms": "m", "e_F_max": "N",
+                  "e_F_rms": "N", "d_P_est_rms": "m/s^2", "d_F_est_rms": "N/s"}
+WINDOWS = ("after_1s", "steady", "lifted")
+
+
+def unit(name: str) -> str | None:
+    """The unit of the metric ``name`` (UNITS, or a windowed metric's), None for a name it does not know."""
+    if name in UNITS:
+        return UNITS[name]
+    for w in WINDOWS:
+        if name.endswith(f"_{w}"):
+            return WINDOWED_UNITS.get(name[: -len(w) - 1])
+    return None
+
+
+def units(m: dict) -> dict[str, str | None]:
+    """{name: unit} of every metric in ``m`` and in its per-cycle entries (None: a metric without a unit)."""
+    names = dict.fromkeys(m)
+    for c in m.get("cycles") or ():
+        names.update(dict.fromkeys(c))
+    return {k: unit(k) for k in names}
+
+
 def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
     """(lift-off, touch-down) times of every lift; touch-down None if the run ends lifted."""
     up = s_e > LIFT_THRESHOLD

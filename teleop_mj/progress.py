@@ -1,9 +1,17 @@
-"""A progress bar on stderr, for terminals only (the CLI decides when to show one)."""
+"""A progress bar on stderr, for terminals only (the CLI decides when to show one); what the user sees
+while numba compiles (``compiling``)."""
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
+import signal
 import sys
+import threading
 import time
+import warnings
+from pathlib import Path
 
 
 class Progress:
@@ -26,3 +34,116 @@ class Progress:
 
 def wanted(quiet: bool) -> bool:
     return not quiet and sys.stderr.isatty()
+
+
+# ------------------------------------------------------------------ while numba compiles
+# A load from numba's cache takes ~0.35 s (README, "JIT"): a block still running after NOTICE_AFTER is a compile.
+NOTICE_AFTER = 1.0  # s
+# the compiled engine's cold compile when nothing was recorded yet: README "The first run" (wall s, 2-core machine)
+FIRST_COMPILE_S = 50.0
+RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
+_notices = {"on": True}
+
+
+def set_notices(on: bool) -> None:
+    """Whether ``compiling`` says so on stderr (the CLI's --quiet and pool workers turn it off)."""
+    _notices["on"] = bool(on)
+
+
+class CompileStopped(KeyboardInterrupt):
+    """SIGINT or SIGTERM while numba compiled: raised at once (not a stop request the run checks later),
+    a KeyboardInterrupt so that no ``except Exception`` inside numba turns it into a compile error."""
+
+    def __init__(self, signal_name: str, what: str):
+        super().__init__(f"interrupted by {signal_name} while numba compiled {what}")
+        self.signal_name, self.what = signal_name, what
+
+
+def _record(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def notice(what: str, key: str, cache: Path, record: dict) -> str:
+    """The one line said while ``what`` compiles: what, why (compared with the last compile recorded in
+    ``record``: {what: {"key", "compile_s"}}) and about how long."""
+    last = record.get(what) if isinstance(record.get(what), dict) else {}
+    if not last:
+        why = f"its first run after an install (numba's cache {cache.parent} holds none of it)"
+    elif last.get("key") != key:
+        why = "its sources changed since the last compile (an edit of teleop_mj/laws or teleop_mj/engine, or a new version)"
+    else:
+        why = f"numba's cache {cache} does not hold it (cleared, or made by another numba or CPU)"
+    took = last.get("compile_s")
+    if isinstance(took, (int, float)) and took > 0:
+        how = f"about {took:.0f} s (the last compile here took {took:.0f} s)"
+    else:
+        how = f"about {FIRST_COMPILE_S:.0f} s (measured on a 2-core machine)"
+    return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once; later runs load it from the cache"
+            f" in under a second (Ctrl-C stops it)")
+
+
+def _numba(category) -> bool:
+    return getattr(category, "__module__", "").split(".")[0] in ("numba", "llvmlite")
+
+
+@contextlib.contextmanager
+def compiling(what: str, *, key: str, cache: Path):
+    """Around every place numba compiles (or loads from its cache) teleop_mj's code:
+
+    * after NOTICE_AFTER s (a compile, not a load) one line on stderr (``notice``); the time of a compile
+      is recorded in ``cache.parent / RECORD`` for the next notice's estimate;
+    * numba's own warnings (its pedantic NumbaIRAssumptionWarning asks the user to report a bug) are
+      dropped; any other warning is shown as usual after the block;
+    * SIGINT, and SIGTERM where it is a stop request (the CLI's, a pool worker's), raise CompileStopped at
+      once: a compile is minutes of C and Python with no safe point to check, and nothing of the run
+      exists yet. numba writes each cache file to a temporary name and renames it: an interrupted
+      compile leaves the cache valid (the next run loads what was finished and compiles the rest).
+    """
+    from teleop_mj import errors
+
+    if errors.stop_requested():  # a stop that came before: do not start minutes of work
+        raise CompileStopped(errors.stop_requested(), what)
+    t0 = time.perf_counter()
+    said = threading.Event()
+
+    def say() -> None:
+        if _notices["on"]:
+            sys.stderr.write(notice(what, key, cache, _record(cache.parent / RECORD)) + "\n")
+            sys.stderr.flush()
+        said.set()
+
+    def stop(signum, frame) -> None:
+        raise CompileStopped(signal.Signals(signum).name, what)
+
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig, stops in ((signal.SIGINT, (signal.default_int_handler, errors.request_stop)),
+                           (signal.SIGTERM, (errors.request_stop,))):
+            if signal.getsignal(sig) in stops:
+                old[sig] = signal.signal(sig, stop)
+    timer = threading.Timer(NOTICE_AFTER, say)
+    timer.daemon = True
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            timer.start()
+            yield
+    finally:
+        timer.cancel()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    for w in caught:
+        if not _numba(w.category):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+    if said.is_set():  # it compiled: its time is the next notice's estimate
+        path = cache.parent / RECORD
+        data = _record(path)
+        data[what] = {"key": key, "compile_s": round(time.perf_counter() - t0, 1)}
+        with contextlib.suppress(OSError):
+            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
+            os.replace(tmp, path)

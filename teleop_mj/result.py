@@ -162,7 +162,8 @@ class Result:
             signals.update({k: npz[k].astype(np.float64) for k in network})
         result = cls(network=network, channel=summary.get("channel") or {}, signals=signals,
                      scenario=Scenario.from_dict(summary["parameters"]), controller=summary["controller"],
-                     control_dt=summary["control_dt_s"], steps=summary["steps"], wall_s=summary["wall_s"],
+                     control_dt=summary["control_dt_s"], steps=summary["steps"],
+                     wall_s=summary.get("sim_wall_s", summary.get("wall_s")),  # wall_s: a folder written before 0.x
                      seed=summary["seed"], l_m=summary["l_m"], l_s=summary["l_s"], status=summary["status"],
                      message=summary["message"], stop_signal=summary["stop_signal"], s_e0=summary["s_e0"],
                      mujoco_warnings=summary["mujoco_warnings"])

@@ -13,26 +13,48 @@ import multiprocessing
 import os
 import shutil
 import signal
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Callable
 
+from teleop_mj import metrics
 from teleop_mj.outputs.artifacts import NONE, Artifacts, write_compare_artifacts
 from teleop_mj.outputs.folders import Staging, write_json
-from teleop_mj.outputs.summary import summarize, versions, write_run  # noqa: F401  (teleop_mj.runner's API)
+from teleop_mj.outputs.summary import note_written, summarize, versions, write_run  # noqa: F401  (runner's API)
 from teleop_mj.result import Result
 from teleop_mj.errors import Interrupted, ResultsNotPlaced, check_stop, request_stop, stop_requested
 from teleop_mj.engine import simulate
 
 
+def warm(scenario, controllers) -> dict:
+    """Compile (or load) the compiled engine here, before any output folder or worker process exists, when a
+    built-in controller of these runs on it: a stop during the compile then leaves nothing behind, and pool
+    workers load the one cache instead of each compiling it at the same time (teleop_mj.progress.compiling
+    says so and makes it stoppable). A user's controller (module:factory) compiles where it runs. Returns the
+    compile's entries of a Result's ``engine`` (compile_s, jit, jit_key), or {} when nothing here runs compiled."""
+    from teleop_mj import engine
+    from teleop_mj.control.plugins import is_spec
+
+    if any(not is_spec(c) and engine.choose(scenario, c)[0] == "compiled" for c in controllers):
+        from teleop_mj.engine.compiled import callback
+
+        return callback()[1]
+    return {}
+
+
 def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command: str, art: Artifacts = NONE,
-        progress: Callable[[float], None] | None = None) -> dict:
+        progress: Callable[[float], None] | None = None, started: float | None = None) -> dict:
+    """One run into ``out``; ``started``: when the command began (time.time(), summary.json's command_wall_s)."""
     summary: dict = {}
+    jit = warm(scenario, [controller])
     try:
         with Staging(out, force=force) as tmp:
             result = simulate(scenario, controller, seed=seed, progress=progress)
-            summary = write_run(tmp, result, command=command, art=art)
+            if jit and result.engine.get("name") == "compiled":  # compiled by warm: its time, not the reuse's 0
+                result.engine.update(jit)
+            summary = write_run(tmp, result, command=command, art=art, started=started)
     except ResultsNotPlaced as exc:
         exc.summaries = {controller: summary} if summary else {}
         raise
@@ -52,8 +74,11 @@ def worker_init(parent: int) -> None:
     action: a Python handler would wait for the main thread, which may be blocked in a lock (a dead
     worker's) that never frees. A worker dies with its parent: a kill -9 of it leaves no orphan.
     """
+    from teleop_mj.progress import set_notices
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    set_notices(False)  # the parent said it once (runner.warm), or the run is a user's plugin compiling on its own
     die_with(parent)
 
 
@@ -94,24 +119,21 @@ def in_worker(job: Callable, *args):
 
 
 def _run(args) -> tuple[str, dict]:
-    scenario, controller, seed, folder, command, art = args
+    scenario, controller, seed, folder, command, art, started = args
     result = simulate(scenario, controller, seed=seed)
-    return controller, write_run(Path(folder), result, command=command, art=art)
+    return controller, write_run(Path(folder), result, command=command, art=art, started=started)
 
 
-# metrics shown in comparison.md and in the CLI's summary table, with their units
-TABLE = (
-    ("e_P_max_lifted", "m"), ("e_P_rms_lifted", "m"), ("e_P_tip_max_lifted", "m"), ("e_F_max_lifted", "N"),
-    ("e_F_rms_lifted", "N"), ("e_P_max_after_1s", "m"), ("e_P_tip_max_after_1s", "m"), ("e_F_max_after_1s", "N"), ("e_P_settle_s", "s"), ("e_F_settle_s", "s"),
-    ("d_P_est_rms_lifted", "m/s^2"),
-    ("d_F_est_rms_lifted", "N/s"), ("lifts", "-"), ("lift_off_s", "s"), ("touch_down_s", "s"), ("s_e_max_m", "m"),
-    ("f_e_max_N", "N"), ("tau_m_absmax", "N m"), ("tau_s_absmax", "N m"), ("tau_m_total_variation", "N m"),
-    ("tau_s_total_variation", "N m"), ("saturated_fraction", "-"),
-)
+# metrics shown in comparison.md and in the CLI's summary table, with their units (teleop_mj.metrics.UNITS)
+TABLE = tuple((k, metrics.unit(k)) for k in (
+    "e_P_max_lifted", "e_P_rms_lifted", "e_P_tip_max_lifted", "e_F_max_lifted", "e_F_rms_lifted",
+    "e_P_max_after_1s", "e_P_tip_max_after_1s", "e_F_max_after_1s", "e_P_settle_s", "e_F_settle_s",
+    "d_P_est_rms_lifted", "d_F_est_rms_lifted", "lifts", "lift_off_s", "touch_down_s", "s_e_max_m", "f_e_max_N",
+    "tau_m_absmax", "tau_s_absmax", "tau_m_total_variation", "tau_s_total_variation", "saturated_fraction"))
 # shown only when a run has two sites: the network as the sites saw it
-NETWORK_TABLE = (("rx_age_max_m_s", "s"), ("rx_age_max_s_s", "s"), ("lost_ms", "-"), ("lost_sm", "-"),
-                 ("E_net_min_J", "J"), ("tdpa_active_fraction_m", "-"), ("tdpa_active_fraction_s", "-"),
-                 ("tdpa_capped_fraction_m", "-"), ("tdpa_capped_fraction_s", "-"))
+NETWORK_TABLE = tuple((k, metrics.unit(k)) for k in (
+    "rx_age_max_m_s", "rx_age_max_s_s", "lost_ms", "lost_sm", "E_net_min_J", "tdpa_active_fraction_m",
+    "tdpa_active_fraction_s", "tdpa_capped_fraction_m", "tdpa_capped_fraction_s"))
 
 
 def fmt(v) -> str:
@@ -146,17 +168,21 @@ def folder_name(controller: str) -> str:
 
 
 def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: int, command: str,
-            art: Artifacts = NONE, on_done: Callable[[str, dict], None] | None = None) -> dict[str, dict]:
+            art: Artifacts = NONE, on_done: Callable[[str, dict], None] | None = None,
+            started: float | None = None) -> dict[str, dict]:
     """One run per controller in out/<controller>/ (both cores), comparison.json and .md, and the
     overlaid artifacts (figures/, recording.rrd, the side-by-side video.mp4).
 
     A stop (Ctrl-C, SIGTERM) is raised again once what was saved is in place, carrying the
-    summaries of the runs that saved (``exc.summaries``) for the caller to show.
+    summaries of the runs that saved (``exc.summaries``) for the caller to show; the runs it stopped
+    (their workers got SIGTERM from here) name the signal the comparison got. ``started``: when the
+    command began (time.time()), for command_wall_s.
     """
     summaries: dict[str, dict] = {}
+    warm(scenario, controllers)
     try:
         stopped = _compare_in(scenario, controllers, out=out, force=force, seed=seed, command=command, art=art,
-                              on_done=on_done, summaries=summaries)
+                              on_done=on_done, summaries=summaries, started=started)
     except ResultsNotPlaced as exc:
         exc.summaries = summaries
         raise
@@ -166,14 +192,15 @@ def compare(scenario, controllers: list[str], *, out: Path, force: bool, seed: i
     return summaries
 
 
-def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_done, summaries: dict):
+def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_done, summaries: dict, started):
     """compare's work, filling ``summaries`` in controller order; returns the stop that ended it, or None."""
     with Staging(out, force=force) as tmp:
         jobs = []
         for c in controllers:
             (tmp / folder_name(c)).mkdir()
             # live viewers take the comparison's one recording, not each run's
-            jobs.append((scenario, c, seed, str(tmp / folder_name(c)), command, dataclasses.replace(art, spawn=False, connect=None, show_progress=False)))
+            jobs.append((scenario, c, seed, str(tmp / folder_name(c)), command,
+                         dataclasses.replace(art, spawn=False, connect=None, show_progress=False), started))
         stopped: BaseException | None = None
         workers = max(1, min(len(jobs), os.cpu_count() or 1))
         # spawn, not fork: a forked child can inherit a lock held by a thread of the parent (rerun's,
@@ -189,10 +216,11 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
                     for fut in done:
                         try:
                             c, s = fut.result()
-                        except BrokenProcessPool:
-                            if stopped is None and not stop_requested():  # a crash, not a stop
+                        except (BrokenProcessPool, KeyboardInterrupt, Interrupted):
+                            # a worker the stop ended before it answered (killed, or stopped in its compile)
+                            if stopped is None and not stop_requested():  # a crash, or a worker stopped alone
                                 raise
-                            continue  # a worker the stop ended before it answered: what it saved is kept below
+                            continue  # what it saved is kept below
                         summaries[c] = s
                         if on_done:
                             on_done(c, s)
@@ -213,6 +241,8 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
                 shutil.rmtree(tmp / folder_name(c), ignore_errors=True)
         ordered = {c: summaries.pop(c) for c in controllers if c in summaries}
         summaries.update(ordered)
+        if stopped is not None:
+            _stopped_by(getattr(stopped, "signal_name", "SIGINT"), summaries, tmp)
         comparison = {"command": command, "scenario": scenario.name, "seed": seed, "controllers": controllers,
                       "status": {c: s["status"] for c, s in summaries.items()},
                       "metrics": {c: s["metrics"] for c, s in summaries.items()},
@@ -227,13 +257,27 @@ def _compare_in(scenario, controllers, *, out, force, seed, command, art, on_don
             except (KeyboardInterrupt, Interrupted) as exc:
                 stopped = exc
                 made["interrupted"] = getattr(exc, "signal_name", "SIGINT")
+                note_written(tmp, made)
             comparison["artifacts"] = made
+        if started is not None:
+            comparison["command_wall_s"] = time.time() - started
         notes = "".join(f"- {c}: {w}\n" for c, s in summaries.items() for w in s["warnings"])
         (tmp / "comparison.md").write_text(
             f"# Comparison: scenario `{scenario.name}`\n\nCommand: `{command}`\n\n{table(summaries)}\n"
             + (f"\nWarnings:\n\n{notes}" if notes else ""), encoding="utf-8")
         write_json(tmp / "comparison.json", comparison)
     return stopped
+
+
+def _stopped_by(name: str, summaries: dict, tmp: Path) -> None:
+    """The runs a stop of the comparison ended were stopped by the SIGTERM it sent their workers: their
+    summaries (and summary.json) name the signal the comparison got, the one the user sent."""
+    for c, s in summaries.items():
+        if s["status"] == "interrupted" and s.get("stop_signal") != name:
+            s["message"] = str(s["message"]).replace(str(s.get("stop_signal")), name, 1)
+            s["stop_signal"] = name
+            with contextlib.suppress(OSError):
+                write_json(tmp / folder_name(c) / "summary.json", s)
 
 
 def command_line(argv: list[str]) -> str:

@@ -116,29 +116,16 @@ def callback():
     (teleop_mj.engine.jitcache)})."""
     from teleop_mj.engine.jitcache import KEY
 
+    from teleop_mj.engine.jitcache import cache_dir
+    from teleop_mj.progress import compiling
+
     if "cb" in _CALLBACK:
         return _CALLBACK["cb"], {"compile_s": 0.0, "jit": "loaded", "jit_key": KEY}
     t0 = time.perf_counter()
-    _CALLBACK["cb"] = cb = _build_callback()
+    with compiling("the compiled engine", key=KEY, cache=cache_dir()):  # says so; Ctrl-C, SIGTERM stop it
+        _CALLBACK["cb"] = cb = _build_callback()
     return cb, {"compile_s": time.perf_counter() - t0, "jit": "cached" if cb.cache_hits else "compiled",
                 "jit_key": KEY}
-
-
-def _callback_shielded():
-    """``callback()`` with Ctrl-C recorded as a stop request (teleop_mj.errors) while numba compiles or loads:
-    the run's first check then stops it cleanly (status interrupted), as a Ctrl-C inside the loop does."""
-    import signal
-
-    from teleop_mj.errors import request_stop
-
-    if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
-        return callback()
-    old = signal.signal(signal.SIGINT, request_stop)
-    try:
-        return callback()
-    finally:
-        signal.signal(signal.SIGINT, old)
 
 
 # ------------------------------------------------------------------ what the engine covers
@@ -244,7 +231,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     from teleop_mj.errors import stop_requested
     from teleop_mj.physics.plant import LiftPlant
 
-    cb, jit = _callback_shielded()
+    cb, jit = callback()
     plant = plant or LiftPlant(scenario)
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))

@@ -306,13 +306,24 @@ def compile(plugin):
     """(the C function of a CompiledLaw or a CompiledHalf, {"plugin_jit": "compiled" | "cached" | "loaded", "plugin_key": key,
     "plugin_compile_s": seconds to compile or load it}), memoised in the process; ValueError (one line naming the plugin's file and what to fix) when numba
     cannot compile it."""
-    from numba.core import caching, errors
-    from numba.core.ccallback import CFunc
+    from teleop_mj.progress import compiling
 
     t0 = time.perf_counter()
     k = key(plugin)
     if k in _COMPILED:
         return _COMPILED[k], {"plugin_jit": "loaded", "plugin_key": k, "plugin_compile_s": 0.0}
+    law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
+    with compiling(f"the compiled plugin {Path(law.file).name}", key=k, cache=jitcache.cache_dir()):
+        cf = _compile(plugin, k)
+    return cf, {"plugin_jit": "cached" if cf.cache_hits else "compiled", "plugin_key": k,
+                "plugin_compile_s": time.perf_counter() - t0}
+
+
+def _compile(plugin, k: str):
+    """compile's work: numba's C function of ``plugin`` (key ``k``), from its cache or compiled, memoised."""
+    from numba.core import caching, errors
+    from numba.core.ccallback import CFunc
+
     law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
     read = _constants_reader(numba.typeof(law.constants))
     jitted = [f if hasattr(f, "py_func") else numba.njit(error_model="numpy")(f) for f in _functions(plugin)]
@@ -359,8 +370,7 @@ def compile(plugin):
     except errors.NumbaError as exc:
         raise ValueError(compile_error(plugin, exc)) from exc
     _COMPILED[k] = cf
-    return cf, {"plugin_jit": "cached" if cf.cache_hits else "compiled", "plugin_key": k,
-                "plugin_compile_s": time.perf_counter() - t0}
+    return cf
 
 
 def compile_error(plugin, exc) -> str:

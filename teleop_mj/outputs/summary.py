@@ -7,6 +7,7 @@ Below teleop_mj.result, so that ``Result.save`` writes the same folder as the co
 from __future__ import annotations
 
 import platform
+import time
 from importlib import metadata
 from pathlib import Path
 
@@ -32,7 +33,16 @@ def versions() -> dict[str, str]:
     return out
 
 
-def summarize(result, *, command: str) -> dict:
+def jit_load_s(engine: dict) -> float | None:
+    """Seconds the run spent compiling or loading numba's code in its process (the compiled engine's callback and
+    a compiled plugin): 0 when it was already loaded, None on an engine that compiles nothing."""
+    if engine.get("name") != "compiled":
+        return None
+    return float(engine.get("compile_s", 0.0)) + float(engine.get("plugin_compile_s", 0.0))
+
+
+def summarize(result, *, command: str, started: float | None = None) -> dict:
+    """summary.json's content. ``started``: when the command began (time.time()), for ``command_wall_s``."""
     sim = result.scenario.sim
     simulated = result.steps * sim.dt
     m = metrics.compute(result)
@@ -53,12 +63,16 @@ def summarize(result, *, command: str) -> dict:
         "l_m": result.l_m,
         "l_s": result.l_s,
         "s_e0": result.s_e0,
-        "wall_s": result.wall_s,
+        "sim_wall_s": result.wall_s,  # the simulation loop alone (realtime_factor = simulated_s / sim_wall_s)
+        "jit_load_s": jit_load_s(result.engine),  # compiling or loading numba's code, before the loop
+        # the whole command so far: start-up, JIT, simulation, files and artifacts (None: not from a command)
+        "command_wall_s": None if started is None else time.time() - started,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "engine": result.engine,
         "mujoco_warnings": result.mujoco_warnings,
         "channel": _channel(result),
         "metrics": m,
+        "units": metrics.units(m),
         "warnings": result.health,  # teleop_mj.health, as the API's Result.health
         "versions": versions(),
         "parameters": result.scenario.to_dict(),
@@ -77,7 +91,30 @@ def _channel(result) -> dict | None:
     return out
 
 
-def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> dict:
+def written_figures(folder: Path) -> list[str]:
+    """The complete PNGs in ``folder``/figures (a file ends with PNG's IEND chunk once savefig finished it):
+    what an interrupted artifact step leaves that summary.json still lists."""
+    out = []
+    for path in sorted((Path(folder) / "figures").glob("*.png")):
+        try:
+            with path.open("rb") as f:
+                f.seek(max(0, path.stat().st_size - 12))
+                whole = f.read()[4:8] == b"IEND"
+        except OSError:
+            whole = False
+        if whole:
+            out.append(f"figures/{path.name}")
+    return out
+
+
+def note_written(folder: Path, made: dict) -> None:
+    """An interrupted figures step in ``made`` (write_run's, compare's artifacts) lists the figures it finished."""
+    fig = made.get("figures")
+    if isinstance(fig, dict) and "interrupted" in fig:
+        fig["written"] = written_figures(folder)
+
+
+def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE, started: float | None = None) -> dict:
     """Write a finished (or stopped) run into ``folder``: timeseries, summary, artifacts, summary again.
 
     The summary is written before the artifacts (a stop while rendering keeps the run) and again
@@ -87,7 +124,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
     and is returned as usual; the caller decides the exit code.
     """
     result.save_npz(folder / "timeseries.npz")
-    summary = summarize(result, command=command)
+    summary = summarize(result, command=command, started=started)
     summary["artifacts"] = {}
     write_json(folder / "summary.json", summary)
     if result.status == "interrupted":
@@ -98,6 +135,9 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
             write_run_artifacts(folder, result, art, made=made)
         except (KeyboardInterrupt, Interrupted) as exc:
             made["interrupted"] = getattr(exc, "signal_name", "SIGINT")
+            note_written(folder, made)
         summary["artifacts"] = made
+    if started is not None:
+        summary["command_wall_s"] = time.time() - started
     write_json(folder / "summary.json", summary)
     return summary
