@@ -1,0 +1,93 @@
+"""The first run after an install, as a new user meets it: numba's cache is empty (NUMBA_CACHE_DIR a new
+folder), so `teleop-mj run` compiles the compiled engine. While it does, the command says so once on
+stderr; no numba warning reaches the user; SIGINT and SIGTERM stop the compile (exit 130, 143) leaving no
+output folder, and the cache stays valid: the next run compiles what was not finished and succeeds, the
+one after loads it all. Real processes, real signals; the time to exit is measured by
+scripts/compile_stop.py, not asserted here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTICE = "numba is compiling the compiled engine"
+
+
+def _start(cache: Path, out: Path) -> subprocess.Popen:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "teleop_mj", "run", "--no-video", "--no-rerun", "--no-figures",
+                             "--duration", "0.2", "--out", str(out)], env=env, cwd=out.parent,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _until_notice(proc: subprocess.Popen) -> list[str]:
+    """stderr's lines up to and with the compile notice (all of them if the process ends without one)."""
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if NOTICE in line:
+            break
+    return lines
+
+
+@pytest.fixture(scope="module")
+def cold(tmp_path_factory):
+    """An empty numba cache and a folder for the runs' outputs, shared by the steps below in order."""
+    root = tmp_path_factory.mktemp("first_run")
+    (root / "cache").mkdir()
+    (root / "work").mkdir()
+    return root / "cache", root / "work"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_the_first_compile_stops_it_and_leaves_nothing(cold, sig, code):
+    cache, work = cold
+    out = work / f"stopped-{sig.name}"
+    proc = _start(cache, out)
+    seen = _until_notice(proc)
+    assert any(NOTICE in ln for ln in seen), f"no compile notice before the process ended: {''.join(seen)}"
+    proc.send_signal(sig)
+    rest, err = proc.communicate(timeout=120)
+    stderr = "".join(seen) + err
+    assert proc.returncode == code, stderr
+    assert f"interrupted by {sig.name} while numba compiled the compiled engine" in stderr
+    assert "Traceback" not in stderr
+    assert sorted(p.name for p in work.iterdir() if sig.name in p.name) == []  # no folder, no staging, no lock
+
+
+def test_the_first_complete_run_says_it_compiles_once_and_shows_no_numba_warning(cold):
+    """After the interrupted compiles above: the cache they left is valid (this run compiles and succeeds)."""
+    cache, work = cold
+    out = work / "first"
+    proc = _start(cache, out)
+    _, err = proc.communicate(timeout=900)
+    assert proc.returncode == 0, err
+    notice = [ln for ln in err.splitlines() if NOTICE in ln]
+    assert len(notice) == 1, err
+    assert "about" in notice[0] and " s " in notice[0] and "Ctrl-C" in notice[0]  # how long, and how to stop it
+    rest = [ln for ln in err.splitlines() if NOTICE not in ln]
+    assert not any("numba" in ln.lower() or "warning" in ln.lower() for ln in rest), err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["engine"]["name"] == "compiled" and s["engine"]["jit"] == "compiled"
+    assert s["jit_load_s"] == pytest.approx(s["engine"]["compile_s"]) and s["jit_load_s"] > 1.0
+    record = json.loads((cache / "teleop_mj-jit.json").read_text())["the compiled engine"]
+    assert record["key"] == s["engine"]["jit_key"] and record["compile_s"] > 1.0  # the next notice's estimate
+
+
+def test_the_next_run_loads_the_cache_without_a_notice(cold):
+    cache, work = cold
+    out = work / "second"
+    proc = _start(cache, out)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert NOTICE not in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["engine"]["jit"] == "cached" and s["status"] == "ok"
