@@ -327,3 +327,12 @@ def test_a_worker_without_prctl_dies_with_its_parent_too(started):
     while _stat(pid) is not None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert _stat(pid) is None
+
+
+@pytest.mark.parametrize("seconds, shown", [
+    (0.0, "0s"), (0.4, "0s"), (0.5, "1s"), (59.4, "59s"), (59.5, "1m00s"), (60.0, "1m00s"), (779.6, "13m00s"),
+    (839.5, "14m00s"), (839.4, "13m59s"), (3599.4, "59m59s"), (3599.6, "1h00m00s"), (7384.0, "2h03m04s"),
+    (float("nan"), "--")])
+def test_the_eta_rounds_once_then_splits(seconds, shown):
+    """The ETA printed 13m60s: minutes and seconds were rounded apart."""
+    assert command.duration(seconds) == shown

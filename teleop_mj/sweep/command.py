@@ -9,6 +9,7 @@ recording.rrd). Running the same command again runs only the points missing from
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 import sys
 import time
@@ -60,6 +61,17 @@ def _check_out(out: Path) -> None:
         raise ValueError(f"--out {out} is not empty and holds no sweep ({NAME}): choose another folder")
 
 
+def duration(seconds: float) -> str:
+    """An ETA as ``42s``, ``13m05s`` or ``2h03m00s``: rounded once to whole seconds, then split (rounding
+    the minutes and the seconds apart printed 13m60s); ``--`` when unknown (NaN)."""
+    if seconds != seconds:
+        return "--"
+    total = math.floor(max(seconds, 0.0) + 0.5)
+    h, rest = divmod(total, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s" if m else f"{s}s"
+
+
 class Bar:
     """``sweep [#####.....]  12/40  1 failed  eta 1m20s`` on stderr; the ETA from this session's pace."""
 
@@ -80,7 +92,7 @@ class Bar:
         filled = int(width * self.done / max(self.total, 1))
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / self.new * (self.total - self.done) if self.new else float("nan")
-        shown = "--" if eta != eta else (f"{eta / 60:.0f}m{eta % 60:02.0f}s" if eta >= 60 else f"{eta:.0f}s")
+        shown = duration(eta)
         failed = f"  {self.failed} failed" if self.failed else ""
         sys.stderr.write(f"\rsweep [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total}{failed}"
                          f"  eta {shown:>6}")
