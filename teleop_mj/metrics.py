@@ -32,7 +32,7 @@ TURN_EXCLUSION = 0.3  # s
 
 
 # The unit of every metric (summary.json's ``units``, the CLI's table): the one table; "-" for counts and
-# fractions. tests/test_metric_units.py fails on a metric computed here without a unit.
+# fractions. tests/test_summary.py fails on a metric computed here without one.
 UNITS = {
     "lift_off_s": "s", "touch_down_s": "s", "lifts": "-", "lift_offs_s": "s", "touch_downs_s": "s",
     "lifted_window_s": "s", "e_P_settle_s": "s", "e_F_settle_s": "s", "s_e_max_m": "m", "f_e_max_N": "N",

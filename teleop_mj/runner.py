@@ -274,7 +274,9 @@ def _stopped_by(name: str, summaries: dict, tmp: Path) -> None:
     summaries (and summary.json) name the signal the comparison got, the one the user sent."""
     for c, s in summaries.items():
         if s["status"] == "interrupted" and s.get("stop_signal") != name:
-            s["message"] = str(s["message"]).replace(str(s.get("stop_signal")), name, 1)
+            said = str(s["message"])
+            s["message"] = said.replace(str(s.get("stop_signal")), name, 1)
+            s["warnings"] = [str(w).replace(said, s["message"]) for w in s.get("warnings", [])]
             s["stop_signal"] = name
             with contextlib.suppress(OSError):
                 write_json(tmp / folder_name(c) / "summary.json", s)

@@ -44,7 +44,7 @@ def test_run_writes_timeseries_and_summary(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "lift" and s["controller"] == "endob"
     assert s["parameters"]["teleop"]["beta"] == 0.05 and s["steps"] == 3000 and s["dt_s"] == 1e-4
-    assert s["versions"]["mujoco"] and s["wall_s"] > 0 and s["realtime_factor"] > 0
+    assert s["versions"]["mujoco"] and s["sim_wall_s"] > 0 and s["realtime_factor"] > 0
     assert "--set teleop.beta=0.05" in s["command"]
     for key in ("e_P_max_after_1s", "e_P_rms_lifted", "e_F_max_lifted", "lift_off_s", "touch_down_s", "s_e_max_m",
                 "f_e_max_N", "tau_m_absmax", "tau_s_absmax", "saturated_fraction", "tau_m_total_variation",

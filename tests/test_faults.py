@@ -381,3 +381,27 @@ def test_a_killed_python_session_leaves_no_compare_worker(tmp_path, started):
     while any(_alive(k, t) for k, t in kids.items()) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [k for k, t in kids.items() if _alive(k, t)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_comparison_names_the_signal_the_user_sent(tmp_path, started, sig):
+    """Ctrl-C reaches the whole process group (the workers ignore it: the comparison stops them with SIGTERM);
+    the runs it stopped still say Ctrl-C (SIGINT), in stderr and summary.json alike, and no stopped run is
+    reported as done ("done in 0.0 s")."""
+    out = tmp_path / "c"
+    proc, specs = _compare(tmp_path, started, *LONG)
+    workers = min(len(METHODS), os.cpu_count() or 1)
+    _wait_for(lambda: len(list(tmp_path.glob("*.started"))) == workers, proc)  # each worker mid-run
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # what the terminal does on Ctrl-C
+    else:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=HANG)
+    name, other = sig.name, ({"SIGINT", "SIGTERM"} - {sig.name}).pop()
+    assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143}[name], err
+    assert f"interrupted by {name}" in err and other not in err and "done in" not in err, err
+    for c, m in zip(specs, METHODS):
+        if (tmp_path / f"{m}.started").exists():
+            s = json.loads((out / f"marked-{m}" / "summary.json").read_text())
+            assert s["status"] == "interrupted" and s["stop_signal"] == name and name in s["message"], s["message"]
+    assert other not in (out / "comparison.md").read_text()
