@@ -304,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # the process's own command (teleop-mj, python -m teleop_mj): timed from the process's start; main(argv)
     # called by a process doing other things (a test, a notebook): from now
-    _start["t"] = _process_start() if argv is None else time.time()
+    own = argv is None
+    _start["t"] = _process_start() if own else time.time()
     argv = list(sys.argv[1:] if argv is None else argv)
     clear_stop()
     set_notices(True)
@@ -352,6 +353,12 @@ def main(argv: list[str] | None = None) -> int:
         name = getattr(exc, "signal_name", "SIGINT")
         if isinstance(exc, CompileStopped):  # before the run began: nothing of it exists
             print(f"teleop-mj: {exc}; nothing was saved, numba's cache keeps what it finished", file=sys.stderr)
+            if own:  # the process's own command: skip the ~1 s teardown of numba's compiler (nothing to flush)
+                import os
+
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(EXIT_INTERRUPTED.get(name, 130))
         else:
             print(f"teleop-mj: interrupted by {name}; what was saved before is kept", file=sys.stderr)
         return EXIT_INTERRUPTED.get(name, 130)

@@ -116,10 +116,27 @@ def compiling(what: str, *, key: str, cache: Path):
             sys.stderr.flush()
         said.set()
 
-    def stop(signum, frame) -> None:
-        raise CompileStopped(signal.Signals(signum).name, what)
+    stopping: dict = {}  # the signal that asked to stop, once one did
+    done = threading.Event()
 
-    old = {}
+    def stop(signum, frame) -> None:
+        stopping.setdefault("sig", signum)
+        if not done.is_set():
+            raise CompileStopped(signal.Signals(signum).name, what)
+
+    def kick() -> None:
+        """A raise can land where Python drops it (a __del__, a weakref callback inside numba): signal the main
+        thread again until one lands (or the block ends)."""
+        while not done.wait(0.05):
+            if "sig" in stopping:
+                signal.pthread_kill(threading.main_thread().ident, stopping["sig"])
+
+    def unraisable(u) -> None:  # a dropped CompileStopped is not an error to show: the next kick raises it again
+        if not isinstance(u.exc_value, CompileStopped):
+            hook(u)
+
+    old, hook = {}, sys.unraisablehook
+    kicker = threading.Thread(target=kick, name="teleop_mj-compile-stop", daemon=True)
     if threading.current_thread() is threading.main_thread():
         for sig, stops in ((signal.SIGINT, (signal.default_int_handler, errors.request_stop)),
                            (signal.SIGTERM, (errors.request_stop,))):
@@ -130,12 +147,22 @@ def compiling(what: str, *, key: str, cache: Path):
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            if old:
+                sys.unraisablehook = unraisable
+                kicker.start()
             timer.start()
             yield
     finally:
+        done.set()  # from here a signal only records itself: the handlers go back unhurried
         timer.cancel()
+        if kicker.is_alive():
+            kicker.join()
         for sig, handler in old.items():
             signal.signal(sig, handler)
+        if old:
+            sys.unraisablehook = hook
+    if "sig" in stopping:  # every raise was dropped and the compile finished: stop now
+        raise CompileStopped(signal.Signals(stopping["sig"]).name, what)
     for w in caught:
         if not _numba(w.category):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
