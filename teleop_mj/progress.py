@@ -39,8 +39,8 @@ def wanted(quiet: bool) -> bool:
 # ------------------------------------------------------------------ while numba compiles
 # A load from numba's cache takes ~0.35 s (README, "JIT"): a block still running after NOTICE_AFTER is a compile.
 NOTICE_AFTER = 1.0  # s
-# the compiled engine's cold compile when nothing was recorded yet: README "The first run" (wall s, 2-core machine)
-FIRST_COMPILE_S = 50.0
+# the compiled engine's cold compile when nothing was recorded yet: CPU s beyond a warm run, README "The first run"
+FIRST_COMPILE_S = 40.0
 RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
 _notices = {"on": True}
 
@@ -81,7 +81,7 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     if isinstance(took, (int, float)) and took > 0:
         how = f"about {took:.0f} s (the last compile here took {took:.0f} s)"
     else:
-        how = f"about {FIRST_COMPILE_S:.0f} s (measured on a 2-core machine)"
+        how = f"about {FIRST_COMPILE_S:.0f} s on an idle core (measured for the README)"
     return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once; later runs load it from the cache"
             f" in under a second (Ctrl-C stops it)")
 
