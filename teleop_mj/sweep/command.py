@@ -143,6 +143,10 @@ def _sweep(args, sweep, points, out: Path, workers: int, early) -> int:
 
         try:
             if todo:
+                if args.executor == "local":  # compiled here once: the workers load the cache, not compile it each
+                    from teleop_mj.runner import warm
+
+                    warm(todo[0].scenario, sorted({p.controller for p in todo}))
                 bar.draw()
                 _execute(args, todo, min(workers, len(todo)), on_row, early)
         except (KeyboardInterrupt, Interrupted):
