@@ -74,7 +74,7 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     if not last:
         why = f"its first run after an install (numba's cache {cache.parent} holds none of it)"
     elif last.get("key") != key:
-        why = "its sources changed since the last compile (an edit of teleop_mj/laws or teleop_mj/engine, or a new version)"
+        why = "its sources changed since the last compile (an edit, or a new version)"
     else:
         why = f"numba's cache {cache} does not hold it (cleared, or made by another numba or CPU)"
     took = last.get("compile_s")
