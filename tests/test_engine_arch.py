@@ -29,9 +29,26 @@ CASES.update({f"{a}-drift": (a, DRIFT) for a in ("pp", "pf")})
 CASES["4ch-z-delay-log3-noise"] = ("4ch", {**TDPA, "coupling.z": 1.0, "channel.delay_back": 0.03, "sim.log_every": 3,
                                            "sensors.q_noise": 1e-4, "sensors.f_noise": 0.5})
 CASES["pf-every2-compute1"] = ("pf", {**TDPA, "sim.control_every": 2, "sim.compute_delay": 1})
+# gains away from their defaults (4ch's C_2 = C_3 = 1 hide C_6 = C_2 - 1 and 1 - C_3; k_ff = 1 hides its own):
+# the gains reach both engines' halves, each in its own place
+GAINS = {"coupling.C_2": 1.5, "coupling.C_3": 0.25, "coupling.k_ff": 0.6, "coupling.z": 0.5,
+         "coupling.B_m": 120.0, "coupling.K_m": 15000.0, "coupling.D_m": 1000.0}
+CASES.update({f"{a}-gains-delay": (a, {**D50, **GAINS}) for a in ("pf", "4ch", "wave")})
 # the operator's excitation (transparency) through pp with TDPA over a 10 ms channel
 CASES.update({f"pp-tdpa-10ms-{kind}": ("pp", {**exc, "channel.delay": 0.01, "passivity.tdpa": True})
               for kind, exc in EXCITATIONS.items()})
+
+
+@pytest.mark.parametrize("name, key", [("4ch", "coupling.C_2"), ("4ch", "coupling.C_3"), ("pf", "coupling.k_ff"),
+                                       ("wave", "coupling.k_ff")])
+def test_a_gain_away_from_its_default_changes_the_run(name, key):
+    """Each of these gains, alone at its value in GAINS, changes the torques (it reaches the law, and a term
+    that vanishes at the default acts)."""
+    sc = LIFT.replace({**D50, "sim.duration": 0.1})
+    base = simulate(sc, name)
+    other = simulate(sc.replace({key: GAINS[key]}), name)
+    assert base.status == other.status == "ok"
+    assert not np.array_equal(base["tau_m"], other["tau_m"]) or not np.array_equal(base["tau_s"], other["tau_s"])
 
 
 def _both(sc, name, seed=3):
