@@ -117,23 +117,22 @@ def test_a_table_from_a_later_step_is_the_same_rows_of_the_table_from_0(kind):
 
 
 def test_past_its_table_the_plant_reads_the_excitation_at_its_own_step():
-    """A plant stepped past sim.duration (a Gymnasium episode can be) computes each row beyond the run's
-    table at its own step: s_h^r is the paper's path plus x(k dt) at every step, before and after the table's end."""
+    """A plant stepped past sim.duration (a Gymnasium episode can be) reads each step's own row of the excitation:
+    s_h^r is the paper's path plus x(k dt) at every step, before and after the run's end."""
     sc = LIFT.replace({"sim.duration": 0.01, "operator.excitation": "multisine", "operator.exc_t0": 0.0,
                        "operator.exc_fade": 0.002, "operator.exc_f_lo": 20.0, "operator.exc_f_hi": 200.0})
     p = LiftPlant(sc)
-    n_table = len(p.excitation)
-    assert n_table == 101
     ex, op, dt = Excitation(sc.operator), sc.operator, sc.sim.dt
+    n_run = int(round(sc.sim.duration / dt)) + 1  # the steps of the run: what a table of the whole run holds
     got = []
     for _ in range(160):
         p.advance(0.0, 0.0)
         got.append((p.k, p.s_h_ref))
     ks = np.array([k for k, _ in got])
     want = np.array([base_path(op, k * dt)[0] for k in ks]) + ex.at(ks * dt)[:, 0]
-    assert ks[-1] > n_table + 50
+    assert ks[-1] > n_run + 50
     np.testing.assert_allclose([s for _, s in got], want, rtol=0, atol=1e-15)
-    late = ks >= n_table
+    late = ks >= n_run
     assert np.abs(ex.at(ks[late] * dt)[:, 0]).max() > 0.5 * op.exc_amp  # excited beyond the table too
 
 
