@@ -31,7 +31,7 @@ try:
         inline="never" leaves the inlining to LLVM: numba 0.68's own inlining ("always") miscompiles a
         function called twice in one kernel with a conditional expression (``x if c else y``) among its
         arguments (the second call is dropped); teleop_mj.laws.channel, whose push takes such payloads,
-        uses "never" (tests/laws/test_channel.py holds the case)."""
+        uses "never" (tests/test_channel_law.py holds the case)."""
         if fn is None:
             return lambda f: jitable(f, inline=inline)
         return register_jitable(error_model="numpy", inline=inline)(fn)
