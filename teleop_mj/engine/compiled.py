@@ -114,9 +114,7 @@ def callback():
     """(the cfunc, {"compile_s": seconds to compile it or load it from numba's cache in this process (0 once
     loaded), "jit": "compiled" | "cached" | "loaded", "jit_key": the hash of the sources it was compiled from
     (teleop_mj.engine.jitcache)})."""
-    from teleop_mj.engine.jitcache import KEY
-
-    from teleop_mj.engine.jitcache import cache_dir
+    from teleop_mj.engine.jitcache import KEY, cache_dir
     from teleop_mj.progress import compiling
 
     if "cb" in _CALLBACK:
