@@ -71,7 +71,10 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     """The one line said while ``what`` compiles: what, why (compared with the last compile recorded in
     ``record``: {what: {"key", "compile_s"}}) and about how long."""
     last = record.get(what) if isinstance(record.get(what), dict) else {}
-    if not last:
+    earlier = [p for p in cache.parent.glob("teleop_mj-jit-*") if p != cache]  # other sources' caches, if kept
+    if not last and earlier:
+        why = f"its sources changed since numba's cache in {cache.parent} was made"
+    elif not last:
         why = f"its first run after an install (numba's cache {cache.parent} holds none of it)"
     elif last.get("key") != key:
         why = "its sources changed since the last compile (an edit, or a new version)"

@@ -106,6 +106,8 @@ def test_the_notice_says_why_and_how_long(tmp_path):
     assert "does not hold it" in cleared and str(cache) in cleared and "about 30 s" in cleared
     other = progress.notice("the compiled plugin p.py", "abc", cache, {"the compiled engine": {"key": "x", "compile_s": 9}})
     assert "first run after an install" in other  # each compiled thing has its own record
+    (tmp_path / "teleop_mj-jit-old").mkdir()  # an earlier version's cache, kept (NUMBA_CACHE_DIR is set)
+    assert "sources changed" in progress.notice("the compiled engine", "abc", cache, {})
 
 
 def _spin(seconds: float) -> None:
