@@ -263,3 +263,11 @@ def test_debug_after_the_subcommand_shows_the_traceback(tmp_path):
 
     with pytest.raises(ValueError, match="channel.delay = 'abc': must be a number"):
         main(["run", "--set", "channel.delay=abc", "--debug", "--out", str(tmp_path / "x")])
+
+
+@pytest.mark.parametrize("command, folder", [("run", "runs/<scenario>-<controller>-<time>/"),
+                                             ("compare", "runs/<scenario>-compare-<time>/")])
+def test_help_gives_the_real_default_folder(command, folder, capsys):
+    assert main([command, "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"output folder (default {folder})" in text
