@@ -37,8 +37,9 @@ def wanted(quiet: bool) -> bool:
 
 
 # ------------------------------------------------------------------ while numba compiles
-# A load from numba's cache takes ~0.35 s (README, "JIT"): a block still running after NOTICE_AFTER is a compile.
-NOTICE_AFTER = 1.0  # s
+# A load from numba's cache takes ~0.4 s (1.5-1.9 s on a 2-core machine at a load average of 9): a block still
+# running after NOTICE_AFTER is a compile.
+NOTICE_AFTER = 2.0  # s
 # the compiled engine's cold compile when nothing was recorded yet: CPU s beyond a warm run, README "The first run"
 FIRST_COMPILE_S = 40.0
 RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
@@ -86,7 +87,7 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     else:
         how = f"about {FIRST_COMPILE_S:.0f} s on an idle core (measured for the README)"
     return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once; later runs load it from the cache"
-            f" in under a second (Ctrl-C stops it)")
+            f" (~0.4 s) (Ctrl-C stops it)")
 
 
 def _numba(category) -> bool:
