@@ -37,8 +37,9 @@ def wanted(quiet: bool) -> bool:
 
 
 # ------------------------------------------------------------------ while numba compiles
-# A load from numba's cache takes ~0.35 s (README, "JIT"): a block still running after NOTICE_AFTER is a compile.
-NOTICE_AFTER = 1.0  # s
+# A load from numba's cache takes ~0.4 s (1.5-1.9 s on a 2-core machine at a load average of 9): a block still
+# running after NOTICE_AFTER is a compile.
+NOTICE_AFTER = 2.0  # s
 # the compiled engine's cold compile when nothing was recorded yet: CPU s beyond a warm run, README "The first run"
 FIRST_COMPILE_S = 40.0
 RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
@@ -71,7 +72,10 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     """The one line said while ``what`` compiles: what, why (compared with the last compile recorded in
     ``record``: {what: {"key", "compile_s"}}) and about how long."""
     last = record.get(what) if isinstance(record.get(what), dict) else {}
-    if not last:
+    earlier = [p for p in cache.parent.glob("teleop_mj-jit-*") if p != cache]  # other sources' caches, if kept
+    if not last and earlier:
+        why = f"its sources changed since numba's cache in {cache.parent} was made"
+    elif not last:
         why = f"its first run after an install (numba's cache {cache.parent} holds none of it)"
     elif last.get("key") != key:
         why = "its sources changed since the last compile (an edit, or a new version)"
@@ -83,7 +87,7 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
     else:
         how = f"about {FIRST_COMPILE_S:.0f} s on an idle core (measured for the README)"
     return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once; later runs load it from the cache"
-            f" in under a second (Ctrl-C stops it)")
+            f" (~0.4 s) (Ctrl-C stops it)")
 
 
 def _numba(category) -> bool:
