@@ -19,7 +19,9 @@ near a singularity and a null-space term for a redundant arm (n > k).
 
 Rules (beyond teleop_mj.laws'): arguments are float64 numpy arrays (vectors, k x n matrices) and floats;
 every product and sum is an explicit loop in a fixed order (no BLAS, no LAPACK: numba's linalg needs
-SciPy, and an explicit loop gives the same bits in Python and in a kernel); results are new arrays.
+SciPy, and an explicit loop gives the same bits in Python and in a kernel); results are new arrays. Every
+function is ``jitable(inline="never")``: numba 0.68's own inlining of these array functions into one another
+trips its IR checks (teleop_mj.laws.jitable says why "never" is the safe choice).
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ def constants(tsm, *, alpha, beta, D_hn, D_en, k, eps_rel=0.05, lam_rel=0.05, k_
 
 
 # ------------------------------------------------------------------ linear algebra, explicit loops
-@jitable
+@jitable(inline="never")
 def matvec(A, x):
     """A x."""
     k, n = A.shape
@@ -62,7 +64,7 @@ def matvec(A, x):
     return y
 
 
-@jitable
+@jitable(inline="never")
 def matTvec(A, y):
     """A^T y."""
     k, n = A.shape
@@ -75,7 +77,7 @@ def matTvec(A, y):
     return x
 
 
-@jitable
+@jitable(inline="never")
 def gram(A, lam2):
     """A A^T + lam2 I (k x k, symmetric positive definite when A has full row rank or lam2 > 0)."""
     k, n = A.shape
@@ -91,7 +93,7 @@ def gram(A, lam2):
     return G
 
 
-@jitable
+@jitable(inline="never")
 def cholesky_solve(G, b):
     """G^-1 b for a symmetric positive definite G, by Cholesky G = L L^T (NaN if G is not positive definite)."""
     k = G.shape[0]
@@ -120,7 +122,7 @@ def cholesky_solve(G, b):
     return x
 
 
-@jitable
+@jitable(inline="never")
 def eig_min_max(G):
     """(smallest, largest) eigenvalue of a symmetric k x k G (cyclic Jacobi rotations; k <= 6 here)."""
     k = G.shape[0]
@@ -160,14 +162,14 @@ def eig_min_max(G):
 
 
 # ------------------------------------------------------------------ the error dynamics, eqs. (11)-(13)
-@jitable
+@jitable(inline="never")
 def drift(A, c, J, f, dJdq):
     """a_0 = dJ dq - A (c + J^T f): the end-effector's nominal acceleration with no motor torque, f the force
     the end-effector exerts on its contact (f_h at the master, f_e at the slave; k-vector)."""
     return dJdq - matvec(A, c + matTvec(J, f))
 
 
-@jitable
+@jitable(inline="never")
 def nominal_terms(c, a_m0, a_s0):
     """(f_1n, f_2n) of eqs. (10), (12) per axis from the sides' drifts (``drift``)."""
     f_1n = a_m0 - c.alpha * a_s0
@@ -175,7 +177,7 @@ def nominal_terms(c, a_m0, a_s0):
     return f_1n, f_2n
 
 
-@jitable
+@jitable(inline="never")
 def virtual(c, A_m, A_s, tau_m, tau_s):
     """(u_P, u_F) that the torques produce: eqs. (11), (13), u_P = A_m tau_m - alpha A_s tau_s,
     u_F = D_hn A_m tau_m + beta D_en A_s tau_s."""
@@ -185,7 +187,7 @@ def virtual(c, A_m, A_s, tau_m, tau_s):
 
 
 # ------------------------------------------------------------------ the torque map, eq. (14)
-@jitable
+@jitable(inline="never")
 def split(c, u_P, u_F):
     """(v_m, v_s) = (A_m tau_m, A_s tau_s) that give (u_P, u_F): per axis the lever's 2 x 2 solve of
     u_P = v_m - alpha v_s, u_F = D_hn v_m + beta D_en v_s."""
@@ -193,58 +195,62 @@ def split(c, u_P, u_F):
     return (c.bD_en * u_P + c.alpha * u_F) / den, (u_F - c.D_hn * u_P) / den
 
 
-@jitable
-def damping(A, eps_rel, lam_rel):
-    """The damped least squares' lam^2 at A, and sigma_min / sigma_rms of A (its conditioning, 0 at a singularity).
+@jitable(inline="never")
+def damping(A, J, eps_rel, lam_rel):
+    """The damped least squares' lam^2 for A, and J's conditioning sigma_min(J) / sigma_rms(J) (0 at a singularity).
 
-    sigma_min, sigma_max: A's extreme singular values, sigma_rms = sqrt(trace(A A^T) / k) its scale (A has units,
-    so the thresholds are relative to it). lam^2 = 0 while sigma_min >= eps_rel sigma_rms; below, it rises as
-    lam_max^2 (1 - (sigma_min / eps)^2) (Chiaverini's ramp, continuous at eps) with lam_max = lam_rel sigma_rms."""
-    k = A.shape[0]
-    G = gram(A, 0.0)
+    The singularity is the kinematics': J's (A = J M^-1 also carries M^-1, whose spread between heavy shoulder
+    and light wrist joints makes A ill-conditioned on a sound pose). sigma_rms = sqrt(trace(J J^T) / k). lam^2 = 0
+    while the conditioning is >= eps_rel; below, it rises as lam_max^2 (1 - (cond / eps_rel)^2) (Chiaverini's
+    ramp, continuous at eps_rel), lam_max = lam_rel times A's own scale sqrt(trace(A A^T) / k) (A has units)."""
+    k = J.shape[0]
+    G = gram(J, 0.0)
     tr = 0.0
     for i in range(k):
         tr += G[i, i]
-    rms2 = tr / k
     lo, _hi = eig_min_max(G)
     smin2 = lo if lo > 0.0 else 0.0
-    ratio = (smin2 / rms2) ** 0.5 if rms2 > 0.0 else 0.0
-    if ratio >= eps_rel:
-        return 0.0, ratio
-    return lam_rel * lam_rel * rms2 * (1.0 - (ratio / eps_rel) ** 2), ratio
+    cond = (smin2 * k / tr) ** 0.5 if tr > 0.0 else 0.0
+    if cond >= eps_rel:
+        return 0.0, cond
+    GA = gram(A, 0.0)
+    trA = 0.0
+    for i in range(k):
+        trA += GA[i, i]
+    return lam_rel * lam_rel * (trA / k) * (1.0 - (cond / eps_rel) ** 2), cond
 
 
-@jitable
+@jitable(inline="never")
 def pinv_apply(A, v, lam2):
     """A^+ v = A^T (A A^T + lam^2 I)^-1 v: the least-norm torque giving A tau = v (damped when lam^2 > 0)."""
     return matTvec(A, cholesky_solve(gram(A, lam2), v))
 
 
-@jitable
+@jitable(inline="never")
 def null_space(A, tau0, lam2):
     """(I - A^+ A) tau0: the part of tau0 that changes no task acceleration (A of it is 0 when lam^2 = 0)."""
     return tau0 - pinv_apply(A, matvec(A, tau0), lam2)
 
 
-@jitable
+@jitable(inline="never")
 def hold_torque(c_n, J, f, dq, k_null):
     """tau_0 = c_n + J^T f - k_null dq: the torque that holds an arm still against its bias and contact forces,
     damped; its null-space part keeps a redundant arm's self-motion at rest (``side_torque``)."""
     return c_n + matTvec(J, f) - k_null * dq
 
 
-@jitable
-def side_torque(A, v, tau0, eps_rel, lam_rel):
+@jitable(inline="never")
+def side_torque(A, J, v, tau0, eps_rel, lam_rel):
     """One side's torque for its task acceleration v: (tau, lam^2, conditioning). tau = A^+ v, damped near a
     singularity (``damping``), plus on a redundant arm (n > k) the null-space term (I - A^+ A) tau0."""
-    lam2, ratio = damping(A, eps_rel, lam_rel)
+    lam2, ratio = damping(A, J, eps_rel, lam_rel)
     tau = pinv_apply(A, v, lam2)
     if A.shape[1] > A.shape[0]:
         tau = tau + null_space(A, tau0, lam2)
     return tau, lam2, ratio
 
 
-@jitable
+@jitable(inline="never")
 def clip(tau, lo, hi):
     """The motors' limits per joint: (clipped torques, any clipped)."""
     out = tau.copy()
@@ -260,14 +266,14 @@ def clip(tau, lo, hi):
 
 
 # ------------------------------------------------------------------ the contact laws, eqs. (2)-(3), per axis
-@jitable
+@jitable(inline="never")
 def grip(K, D, x_m, dx_m, x_h, dx_h):
     """f_h per axis for a hand that grips the master's end-effector: D_h (dx_m - dx_h) + K_h (x_m - x_h), both
     signs (a grip pulls as well as pushes), with x_h, x_m the displacements from the rest pose."""
     return D * (dx_m - dx_h) + K * (x_m - x_h)
 
 
-@jitable
+@jitable(inline="never")
 def push(K, D, n, p_s, v_s, p_e, v_e):
     """f_e (world 3-vector) of a one-sided contact along the unit normal n (the direction the slave pushes the
     environment): delta = n . (p_s - p_e) > 0 in contact, P = K delta + D d(delta)/dt, clipped at 0 (a contact
@@ -284,7 +290,7 @@ def push(K, D, n, p_s, v_s, p_e, v_e):
 
 
 # ------------------------------------------------------------------ the observers (19)-(20), per axis
-@jitable
+@jitable(inline="never")
 def observer_reset(L, y):
     """Restart each axis so that d_hat starts from 0 at its output y: z = -L y (rows: axes, columns: orders)."""
     k, r = y.shape[0], L.shape[0]
@@ -295,7 +301,7 @@ def observer_reset(L, y):
     return z
 
 
-@jitable
+@jitable(inline="never")
 def observer_estimate(L, z, y):
     """eps = z + L y per axis (eq. 19); d_hat is eps[:, 0]."""
     k, r = z.shape
@@ -306,7 +312,7 @@ def observer_estimate(L, z, y):
     return eps
 
 
-@jitable
+@jitable(inline="never")
 def observer_update(L, z, eps, v, dt):
     """z <- z + dt (eps[i + 1] - l^i (eps[0] + v)) per axis (eq. 20), eps[r] = 0, v = u + f_n applied."""
     k, r = z.shape
@@ -320,7 +326,7 @@ def observer_update(L, z, eps, v, dt):
 
 
 # ------------------------------------------------------------------ the TSM law (26)-(28), per axis
-@jitable
+@jitable(inline="never")
 def position_law(c, e_P, de_P, f_1n, d_P_hat):
     """(u_P, sigma) per axis: eqs. (26)-(27), |x|^p sign(x) written out (continuous through 0)."""
     k = e_P.shape[0]
@@ -337,7 +343,7 @@ def position_law(c, e_P, de_P, f_1n, d_P_hat):
     return u, sig
 
 
-@jitable
+@jitable(inline="never")
 def force_law(c, e_F, f_2n, d_F_hat):
     """u_F per axis: eq. (28)."""
     k = e_F.shape[0]
@@ -350,9 +356,9 @@ def force_law(c, e_F, f_2n, d_F_hat):
 
 
 # ------------------------------------------------------------------ one control step, centralised
-@jitable
-def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_h, f_e, contact, A_m, A_s, a_m0,
-                 a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s):
+@jitable(inline="never")
+def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_h, f_e, contact, A_m, A_s, J_m,
+                 J_s, a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s):
     """The paper's centralised step on arrays, as teleop_mj.laws.tsm.step for the lever: errors (7) and
     f_1n, f_2n (10), (12); the observers' estimates (an empty L: no observer, d_hat = 0; the force observer
     restarted at contact onset); the law (26)-(28), u_F = 0 out of contact; the torque map (14) per side with
@@ -383,8 +389,8 @@ def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_
             d_F_hat = eps_F[:, 0].copy()
         u_F = force_law(c, e_F, f_2n, d_F_hat)
     v_m, v_s = split(c, u_P, u_F)
-    tau_m, lam2_m, cond_m = side_torque(A_m, v_m, tau0_m, c.eps_rel, c.lam_rel)
-    tau_s, lam2_s, cond_s = side_torque(A_s, v_s, tau0_s, c.eps_rel, c.lam_rel)
+    tau_m, lam2_m, cond_m = side_torque(A_m, J_m, v_m, tau0_m, c.eps_rel, c.lam_rel)
+    tau_s, lam2_s, cond_s = side_torque(A_s, J_s, v_s, tau0_s, c.eps_rel, c.lam_rel)
     tau_m, sat_m = clip(tau_m, lo_m, hi_m)
     tau_s, sat_s = clip(tau_s, lo_s, hi_s)
     u_P_a, u_F_a = virtual(c, A_m, A_s, tau_m, tau_s)

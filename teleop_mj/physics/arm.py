@@ -425,7 +425,8 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
     """The paper's centralised method on a pair, on a loop of its own: GROUNDWORK until the engines take arms
     (the diagram of issue 19); the lever's runs do not use it. Each step: the nominal terms at the measured
     joint state, the couplings, teleop_mj.laws.task_space.control_step, the operator (eq. 4 per axis: the paper's
-    path on the vertical axis, 0 on the others), one MuJoCo step.
+    path on the vertical axis, 0 on the others), one MuJoCo step. The hand grips the master's end-effector, so
+    the force loop runs throughout: out of the environment's contact it drives f_h to 0 (docs/robots.md).
 
     law: laws.task_space.Law; L_P, L_F: the observers' gains (empty: none); hand: laws.operator.Hand;
     path_params: laws.operator.Path; nominal_model / plant_model: MjModels of ``path`` with changed parameters
@@ -455,8 +456,9 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
         a_s0 = ts.drift(tsl.A, tsl.c, tsl.J, f_e, tsl.dJdq)
         tau0_m = ts.hold_torque(tm.c, tm.J, f_h, dq_m, law.k_null)
         tau0_s = ts.hold_torque(tsl.c, tsl.J, f_e, dq_s, law.k_null)
+        # the hand grips, so its contact always holds: the force loop always runs (e_F = f_h in free motion)
         out = ts.control_step(law, L_P, z_P, L_F, z_F, force_loop, dt, tm.x, tm.dx, tsl.x, tsl.dx, f_h, f_e,
-                              contact, tm.A, tsl.A, a_m0, a_s0, tau0_m, tau0_s, p.master.lo, p.master.hi,
+                              True, tm.A, tsl.A, tm.J, tsl.J, a_m0, a_s0, tau0_m, tau0_s, p.master.lo, p.master.hi,
                               p.slave.lo, p.slave.hi)
         (tau_m, tau_s, _u_P, _u_F, d_P_hat, d_F_hat, e_P, _de_P, e_F, z_P, z_F, force_loop, lam2_m, lam2_s,
          cond_m, cond_s, sat) = out
