@@ -214,3 +214,18 @@ def test_with_an_exact_nominal_model_at_rest_the_force_observer_goes_to_zero():
     assert np.abs(exact["e_F"][late]).max() < 1e-5
     small, large = np.abs(exact["d_F_hat"][late]).max(), np.abs(heavy["d_F_hat"][late]).max()
     assert small < 1e-3 and large > 1000 * small, (small, large)
+
+
+def test_the_users_pair_of_docs_robots_md_loads_and_runs(tmp_path):
+    """The example pair written out in docs/robots.md (one hinge master, one slide slave, task axis z) loads with
+    no code and the centralised loop tracks with it."""
+    text = (ROOT / "docs" / "robots.md").read_text()
+    xml = text.split("```xml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "my_pair.xml"
+    path.write_text(xml)
+    p = arm.load_pair(path)
+    assert (p.axes, p.master.n, p.slave.n) == ("z", 1, 1)
+    r = run(path, duration=0.2)
+    late = r["t"] > 0.1
+    assert np.all(np.isfinite(r["e_P"])) and np.abs(r["x_m"][late]).max() > 1e-4
+    assert np.abs(r["e_P"][late]).max() < 1e-6

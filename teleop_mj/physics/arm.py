@@ -421,7 +421,7 @@ def scaled_masses(model: mujoco.MjModel, pair: Pair, factor_m: float, factor_s: 
 
 # ------------------------------------------------------------------ a small centralised loop (groundwork)
 def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e, D_e, nominal_model=None,
-             plant_model=None, tau_ext=0.0, log_every=10):
+             plant_model=None, tau_ext=0.0, log_every=10, perturb=None):
     """The paper's centralised method on a pair, on a loop of its own: GROUNDWORK until the engines take arms
     (the diagram of issue 19); the lever's runs do not use it. Each step: the nominal terms at the measured
     joint state, the couplings, teleop_mj.laws.task_space.control_step, the operator (eq. 4 per axis: the paper's
@@ -431,7 +431,8 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
     law: laws.task_space.Law; L_P, L_F: the observers' gains (empty: none); hand: laws.operator.Hand;
     path_params: laws.operator.Path; nominal_model / plant_model: MjModels of ``path`` with changed parameters
     (default: both the file's own, an exact nominal model); tau_ext: amplitude of the unknown joint torques
-    tau_ext sin(2 pi t) on every joint. Returns a dict of arrays logged every ``log_every`` steps."""
+    tau_ext sin(2 pi t) on every joint; perturb(t, model): called before each step to change the plant's model
+    (e.g. its masses, as the lever's a(t)). Returns a dict of arrays logged every ``log_every`` steps."""
     plant = Plant(path, K_h=K_h, D_h=D_h, K_e=K_e, D_e=D_e, model=plant_model)
     p = plant.pair
     nominal = Nominal(path, p, model=nominal_model)
@@ -449,6 +450,8 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
     zero_m, zero_s = np.zeros(p.master.n), np.zeros(p.slave.n)
     for i in range(steps):
         t = i * dt
+        if perturb is not None:
+            perturb(t, plant.m)
         q_m, dq_m, q_s, dq_s = plant.state()
         tm, tsl = nominal.evaluate(q_m, dq_m, q_s, dq_s)
         f_h, f_e, _, _, contact, x_h, dx_h = plant.couplings()

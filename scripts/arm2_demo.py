@@ -1,0 +1,147 @@
+"""GROUNDWORK: the paper's centralised method on the arm2 pair (or any pair of docs/robots.md) on a small loop of
+its own (teleop_mj.physics.arm.simulate), until the engines take arms through the diagram of issue 19. The lever's
+runs do not use any of this.
+
+The true plant is the pair's MJCF with Sect. 4.1's perturbations carried over: every link of the master
+(1 + 0.1 cos(pi t)) times as heavy and as inert, of the slave (1 + 0.2 cos(pi t)); tau_ext = 0.1 sin(2 pi t) N m
+on every joint; the contacts' true K, D of params.Contact against the nominal ones. The operator follows the
+paper's path on the vertical axis (the "lift" scenario: alpha = 0.2, beta = 0.04).
+
+Reports, per method: status, the body's lift, task-space RMS |e_P| and |e_F| in the lifted window (s_e > 1 mm),
+the damping used, saturation; the baseline's RMS against ENDOB's; and the loop's speed against a bare
+mj_step(nstep) of the same model.
+
+    python scripts/arm2_demo.py [--duration 10] [--methods endob baseline] [--model assets/arm2.xml] [--json F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from teleop_mj import params  # noqa: E402
+from teleop_mj.control.observer import binomial_gains  # noqa: E402
+from teleop_mj.laws import task_space as ts  # noqa: E402
+from teleop_mj.laws.operator import Hand, Path as OpPath  # noqa: E402
+from teleop_mj.physics import arm  # noqa: E402
+
+LIFTED = 1e-3  # the lifted window: s_e above 1 mm (the floor contact is soft; docs/robots.md)
+
+
+def gains(method: str, ob: params.Observer):
+    if method == "endob":
+        return binomial_gains(ob.r, ob.o_P), binomial_gains(ob.r, ob.o_F)
+    if method == "ndob":
+        return [ob.o_P], [ob.o_F]
+    if method == "baseline":
+        return [], []
+    raise SystemExit(f"arm2_demo: unknown method {method!r}: choose endob, ndob or baseline")
+
+
+def perturbation(pair: arm.Pair, da_m: float, da_s: float):
+    """perturb(t, model): the links' masses and inertias times (1 + da cos(pi t)), as the lever's a(t)."""
+    base = {}
+    for side, da in ((pair.master, da_m), (pair.slave, da_s)):
+        for j in side.joints:
+            b = int(pair.model.jnt_bodyid[j])
+            base[b] = (float(pair.model.body_mass[b]), pair.model.body_inertia[b].copy(), da)
+
+    def perturb(t, model):
+        c = math.cos(math.pi * t)
+        for b, (mass, inertia, da) in base.items():
+            model.body_mass[b] = mass * (1.0 + da * c)
+            model.body_inertia[b] = inertia * (1.0 + da * c)
+    return perturb
+
+
+def run(model: Path, method: str, duration: float, log_every: int):
+    pair = arm.load_pair(model)
+    tele, tsm, nom, op, ob, con, pl = (params.Teleop(), params.TSM(), params.Nominal(), params.Operator(),
+                                       params.Observer(), params.Contact(), params.Plant())
+    law = ts.constants(tsm, alpha=tele.alpha, beta=tele.beta, D_hn=nom.D_hn, D_en=nom.D_en, k=pair.k, k_null=2.0)
+    L_P, L_F = gains(method, ob)
+    t0 = time.perf_counter()
+    r = arm.simulate(model, law, L_P=L_P, L_F=L_F, hand=Hand(op.M_h, op.k_h, op.b_h, op.lambda_h - 1.0),
+                     path_params=OpPath(op.s_ref_amp, op.t_turn, op.cycles), duration=duration, K_h=con.K_h,
+                     D_h=con.D_h, K_e=con.K_e, D_e=con.D_e, plant_model=pair.model, tau_ext=pl.tau_ext,
+                     log_every=log_every, perturb=perturbation(pair, pl.da_m, pl.da_s))
+    wall = time.perf_counter() - t0
+    steps = int(round(duration / pair.model.opt.timestep))
+    finite = len(r["t"]) == int(math.ceil(steps / log_every)) and all(np.all(np.isfinite(v)) for v in r.values())
+    lifted = r["s_e"] > LIFTED
+    out = {"method": method, "status": "ok" if finite else "diverged", "wall_s": wall, "steps": steps,
+           "us_per_step": 1e6 * wall / steps, "lift_max_m": float(r["s_e"].max()),
+           "lifted_s": float(lifted.sum() * log_every * pair.model.opt.timestep),
+           "lam2_max": {"master": float(r["lam2_m"].max()), "slave": float(r["lam2_s"].max())},
+           "cond_min": {"master": float(r["cond_m"].min()), "slave": float(r["cond_s"].min())},
+           "saturated_fraction": float(r["saturated"].mean())}
+    if lifted.any():
+        out["rms_e_P_m"] = float(np.sqrt(np.mean(np.sum(r["e_P"][lifted] ** 2, axis=1))))
+        out["rms_e_F_N"] = float(np.sqrt(np.mean(np.sum(r["e_F"][lifted] ** 2, axis=1))))
+        out["lift_window_s"] = [float(r["t"][lifted][0]), float(r["t"][lifted][-1])]
+    return out
+
+
+def bare_step_us(model: Path, duration: float) -> float:
+    """A bare mj_step(nstep) of the same model from its rest pose, per step [us]."""
+    pair = arm.load_pair(model)
+    m = pair.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, pair.rest)
+    n = int(round(min(duration, 2.0) / m.opt.timestep))
+    t0 = time.perf_counter()
+    mujoco.mj_step(m, d, nstep=n)
+    return 1e6 * (time.perf_counter() - t0) / n
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--methods", nargs="+", default=["endob", "baseline"])
+    ap.add_argument("--model", type=Path, default=ROOT / "assets" / "arm2.xml")
+    ap.add_argument("--log-every", type=int, default=10)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    if not a.duration > 0:
+        print(f"arm2_demo: --duration {a.duration}: must be > 0", file=sys.stderr)
+        return 2
+    try:
+        arm.load_pair(a.model)
+        for m in a.methods:
+            gains(m, params.Observer())
+    except (arm.ArmModelError, SystemExit) as e:
+        print(str(e), file=sys.stderr)
+        return 2
+    results = [run(a.model, m, a.duration, a.log_every) for m in a.methods]
+    bare = bare_step_us(a.model, a.duration)
+    report = {"model": str(a.model), "duration_s": a.duration, "bare_mj_step_us": bare, "runs": results}
+    for r in results:
+        r["speed_ratio"] = r["us_per_step"] / bare
+        line = (f"{r['method']:9s} {r['status']:8s} lift {1e3 * r['lift_max_m']:7.2f} mm, lifted {r['lifted_s']:.2f} s,"
+                f" RMS |e_P| {r.get('rms_e_P_m', float('nan')):.3e} m, RMS |e_F| {r.get('rms_e_F_N', float('nan')):.3e} N,"
+                f" lam2 max {max(r['lam2_max'].values()):.2g}, cond min {min(r['cond_min'].values()):.3f},"
+                f" saturated {100 * r['saturated_fraction']:.2f} %, {r['us_per_step']:.0f} us/step"
+                f" ({r['speed_ratio']:.0f}x a bare mj_step)")
+        print(line)
+    by = {r["method"]: r for r in results}
+    if "endob" in by and "baseline" in by and "rms_e_P_m" in by["endob"] and "rms_e_P_m" in by["baseline"]:
+        report["baseline_over_endob_e_P"] = by["baseline"]["rms_e_P_m"] / by["endob"]["rms_e_P_m"]
+        print(f"baseline / ENDOB RMS |e_P|: {report['baseline_over_endob_e_P']:.3g}")
+    print(f"bare mj_step(nstep): {bare:.2f} us/step")
+    if a.json:
+        a.json.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
