@@ -12,6 +12,7 @@ the damping used, saturation; the baseline's RMS against ENDOB's; and the loop's
 mj_step(nstep) of the same model.
 
     python scripts/arm2_demo.py [--duration 10] [--methods endob baseline] [--model assets/arm2.xml] [--json F]
+    python scripts/arm2_demo.py --model assets/touch_ur5e.xml --alpha 0.25 --beta 0.1 --amp -0.03
 """
 
 from __future__ import annotations
@@ -64,15 +65,20 @@ def perturbation(pair: arm.Pair, da_m: float, da_s: float):
     return perturb
 
 
-def run(model: Path, method: str, duration: float, log_every: int):
+def rms_norm(v):
+    return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
+
+
+def run(model: Path, method: str, duration: float, log_every: int, alpha: float, beta: float, amp: float):
     pair = arm.load_pair(model)
-    tele, tsm, nom, op, ob, con, pl = (params.Teleop(), params.TSM(), params.Nominal(), params.Operator(),
-                                       params.Observer(), params.Contact(), params.Plant())
-    law = ts.constants(tsm, alpha=tele.alpha, beta=tele.beta, D_hn=nom.D_hn, D_en=nom.D_en, k=pair.k, k_null=2.0)
+    tsm, nom, op, ob, con, pl = (params.TSM(), params.Nominal(), params.Operator(), params.Observer(),
+                                 params.Contact(), params.Plant())
+    law = ts.constants(tsm, alpha=alpha, beta=beta, D_hn=nom.D_hn, D_en=nom.D_en, k=pair.k, k_null=2.0,
+                       k_post=20.0)
     L_P, L_F = gains(method, ob)
     t0 = time.perf_counter()
     r = arm.simulate(model, law, L_P=L_P, L_F=L_F, hand=Hand(op.M_h, op.k_h, op.b_h, op.lambda_h - 1.0),
-                     path_params=OpPath(op.s_ref_amp, op.t_turn, op.cycles), duration=duration, K_h=con.K_h,
+                     path_params=OpPath(amp, op.t_turn, op.cycles), duration=duration, K_h=con.K_h,
                      D_h=con.D_h, K_e=con.K_e, D_e=con.D_e, plant_model=pair.model, tau_ext=pl.tau_ext,
                      log_every=log_every, perturb=perturbation(pair, pl.da_m, pl.da_s))
     wall = time.perf_counter() - t0
@@ -86,9 +92,17 @@ def run(model: Path, method: str, duration: float, log_every: int):
            "cond_min": {"master": float(r["cond_m"].min()), "slave": float(r["cond_s"].min())},
            "saturated_fraction": float(r["saturated"].mean())}
     if lifted.any():
-        out["rms_e_P_m"] = float(np.sqrt(np.mean(np.sum(r["e_P"][lifted] ** 2, axis=1))))
-        out["rms_e_F_N"] = float(np.sqrt(np.mean(np.sum(r["e_F"][lifted] ** 2, axis=1))))
+        out["rms_e_P_m"] = rms_norm(r["e_P"][lifted])
+        out["rms_e_F_N"] = rms_norm(r["e_F"][lifted])
         out["lift_window_s"] = [float(r["t"][lifted][0]), float(r["t"][lifted][-1])]
+    # free motion and contact (after the first 0.1 s): e_P in the one, e_F in the other
+    settled = r["t"] > 0.1
+    for name, w in (("free", settled & ~r["contact"]), ("contact", settled & r["contact"])):
+        out[f"{name}_s"] = float(w.sum() * log_every * pair.model.opt.timestep)
+        if w.any():
+            out[f"{name}_rms_e_P_m"] = rms_norm(r["e_P"][w])
+            out[f"{name}_rms_e_F_N"] = rms_norm(r["e_F"][w])
+    out["max_f_e_N"] = float(np.abs(r["f_e"]).max())
     return out
 
 
@@ -110,11 +124,16 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=["endob", "baseline"])
     ap.add_argument("--model", type=Path, default=ROOT / "assets" / "arm2.xml")
     ap.add_argument("--log-every", type=int, default=10)
+    ap.add_argument("--alpha", type=float, default=params.Teleop().alpha, help="motion scale (default: the lift's)")
+    ap.add_argument("--beta", type=float, default=params.Teleop().beta, help="force scale (default: the lift's)")
+    ap.add_argument("--amp", type=float, default=params.Operator().s_ref_amp,
+                    help="the hand path's amplitude on the vertical axis [m] (negative: down)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
-    if not a.duration > 0:
-        print(f"arm2_demo: --duration {a.duration}: must be > 0", file=sys.stderr)
-        return 2
+    for name in ("duration", "alpha", "beta"):
+        if not getattr(a, name) > 0:
+            print(f"arm2_demo: --{name} {getattr(a, name)}: must be > 0", file=sys.stderr)
+            return 2
     try:
         arm.load_pair(a.model)
         for m in a.methods:
@@ -122,15 +141,19 @@ def main(argv=None) -> int:
     except (arm.ArmModelError, SystemExit) as e:
         print(str(e), file=sys.stderr)
         return 2
-    results = [run(a.model, m, a.duration, a.log_every) for m in a.methods]
+    results = [run(a.model, m, a.duration, a.log_every, a.alpha, a.beta, a.amp) for m in a.methods]
     bare = bare_step_us(a.model, a.duration)
     report = {"model": str(a.model), "duration_s": a.duration, "bare_mj_step_us": bare, "runs": results}
     for r in results:
         r["speed_ratio"] = r["us_per_step"] / bare
         line = (f"{r['method']:9s} {r['status']:8s} lift {1e3 * r['lift_max_m']:7.2f} mm, lifted {r['lifted_s']:.2f} s,"
-                f" RMS |e_P| {r.get('rms_e_P_m', float('nan')):.3e} m, RMS |e_F| {r.get('rms_e_F_N', float('nan')):.3e} N,"
+                f" RMS |e_P| {r.get('rms_e_P_m', float('nan')):.3e} m,"
+                f" RMS |e_F| {r.get('rms_e_F_N', float('nan')):.3e} N,"
                 f" lam2 max {max(r['lam2_max'].values()):.2g}, cond min {min(r['cond_min'].values()):.3f},"
-                f" saturated {100 * r['saturated_fraction']:.2f} %, {r['us_per_step']:.0f} us/step"
+                f" saturated {100 * r['saturated_fraction']:.2f} %; free {r['free_s']:.2f} s RMS |e_P|"
+                f" {r.get('free_rms_e_P_m', float('nan')):.3e} m, contact {r['contact_s']:.2f} s RMS |e_F|"
+                f" {r.get('contact_rms_e_F_N', float('nan')):.3e} N, max |f_e| {r['max_f_e_N']:.1f} N;"
+                f" {r['us_per_step']:.0f} us/step"
                 f" ({r['speed_ratio']:.0f}x a bare mj_step)")
         print(line)
     by = {r["method"]: r for r in results}

@@ -34,20 +34,21 @@ from teleop_mj.laws import jitable
 
 # the law's constants, per axis where an array: alpha, beta; D_hn and beta D_en (k-vectors); the TSM gains
 # of teleop_mj.laws.tsm (gamma2 = 2 - gamma, inv_c1g = 1 / (c_1 gamma)); the damped least squares' eps_rel
-# and lam_rel (``damping``); the null-space term's joint damping k_null [N m s/rad] (``hold_torque``)
+# and lam_rel (``damping``); the null-space term's joint damping k_null [N m s/rad] and posture stiffness
+# k_post [N m/rad] (``hold_torque``)
 Law = namedtuple("Law", (
     "alpha", "beta", "D_hn", "bD_en", "c_1", "gamma", "gamma2", "inv_c1g", "K_P", "eta_1", "rho_1", "eta_2",
-    "rho_2", "K_F", "eps_rel", "lam_rel", "k_null"))
+    "rho_2", "K_F", "eps_rel", "lam_rel", "k_null", "k_post"))
 
 
-def constants(tsm, *, alpha, beta, D_hn, D_en, k, eps_rel=0.05, lam_rel=0.05, k_null=0.0) -> Law:
+def constants(tsm, *, alpha, beta, D_hn, D_en, k, eps_rel=0.05, lam_rel=0.05, k_null=0.0, k_post=0.0) -> Law:
     """The law's constants from the TSM gains ``tsm`` (teleop_mj.params.TSM) and the scalings; D_hn, D_en:
     a float (the same on every axis) or k floats."""
     D_h = np.broadcast_to(np.asarray(D_hn, dtype=np.float64), (k,)).copy()
     D_e = np.broadcast_to(np.asarray(D_en, dtype=np.float64), (k,)).copy()
     return Law(float(alpha), float(beta), D_h, beta * D_e, tsm.c_1, tsm.gamma, 2.0 - tsm.gamma,
                1.0 / (tsm.c_1 * tsm.gamma), tsm.K_P, tsm.eta_1, tsm.rho_1, tsm.eta_2, tsm.rho_2, tsm.K_F,
-               float(eps_rel), float(lam_rel), float(k_null))
+               float(eps_rel), float(lam_rel), float(k_null), float(k_post))
 
 
 # ------------------------------------------------------------------ linear algebra, explicit loops
@@ -233,10 +234,11 @@ def null_space(A, tau0, lam2):
 
 
 @jitable(inline="never")
-def hold_torque(c_n, J, f, dq, k_null):
-    """tau_0 = c_n + J^T f - k_null dq: the torque that holds an arm still against its bias and contact forces,
-    damped; its null-space part keeps a redundant arm's self-motion at rest (``side_torque``)."""
-    return c_n + matTvec(J, f) - k_null * dq
+def hold_torque(c_n, J, f, dq, k_null, e_q, k_post):
+    """tau_0 = c_n + J^T f - k_null dq + k_post e_q: the torque that holds an arm still against its bias and contact
+    forces, damped, and pulled back to its rest posture (e_q = q_rest - q); its null-space part keeps a redundant
+    arm's self-motion at rest and from drifting under disturbances (``side_torque``)."""
+    return c_n + matTvec(J, f) - k_null * dq + k_post * e_q
 
 
 @jitable(inline="never")

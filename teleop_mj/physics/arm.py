@@ -136,7 +136,8 @@ def load_pair(path, model: mujoco.MjModel | None = None) -> Pair:
         n = len(joints)
         for i, j in enumerate(joints, 1):
             if int(m.jnt_type[j]) not in (HINGE, SLIDE):
-                fail(f"joint {side}_joint{i} is a {mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()} joint: an arm's"
+                kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
+                fail(f"joint {side}_joint{i} is a {kind} joint: an arm's"
                      " joints are hinges or slides (one degree of freedom each)")
         for i in range(1, n):
             if int(m.jnt_bodyid[joints[i - 1]]) not in _ancestors(m, int(m.jnt_bodyid[joints[i]])):
@@ -448,6 +449,7 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
                                             "tau_m", "tau_s", "contact", "lam2_m", "lam2_s", "cond_m", "cond_s",
                                             "saturated", "s_e", "q_m", "q_s")}
     zero_m, zero_s = np.zeros(p.master.n), np.zeros(p.slave.n)
+    q_rest_m, q_rest_s = p.model.key_qpos[p.rest][p.master.qpos], p.model.key_qpos[p.rest][p.slave.qpos]
     for i in range(steps):
         t = i * dt
         if perturb is not None:
@@ -457,8 +459,8 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
         f_h, f_e, _, _, contact, x_h, dx_h = plant.couplings()
         a_m0 = ts.drift(tm.A, tm.c, tm.J, f_h, tm.dJdq)
         a_s0 = ts.drift(tsl.A, tsl.c, tsl.J, f_e, tsl.dJdq)
-        tau0_m = ts.hold_torque(tm.c, tm.J, f_h, dq_m, law.k_null)
-        tau0_s = ts.hold_torque(tsl.c, tsl.J, f_e, dq_s, law.k_null)
+        tau0_m = ts.hold_torque(tm.c, tm.J, f_h, dq_m, law.k_null, q_rest_m - q_m, law.k_post)
+        tau0_s = ts.hold_torque(tsl.c, tsl.J, f_e, dq_s, law.k_null, q_rest_s - q_s, law.k_post)
         # the hand grips, so its contact always holds: the force loop always runs (e_F = f_h in free motion)
         out = ts.control_step(law, L_P, z_P, L_F, z_F, force_loop, dt, tm.x, tm.dx, tsl.x, tsl.dx, f_h, f_e,
                               True, tm.A, tsl.A, tm.J, tsl.J, a_m0, a_s0, tau0_m, tau0_s, p.master.lo, p.master.hi,

@@ -65,10 +65,10 @@ def test_the_map_inverts_u_P_and_u_F_to_round_off(path):
     for _ in range(5):
         u_P, u_F = rng.normal(size=k) * 3.0, rng.normal(size=k) * 50.0
         v_m, v_s = ts.split(c, u_P, u_F)
-        tau_m, lam_m, cond_m = ts.side_torque(tm.A, tm.J, v_m, ts.hold_torque(tm.c, tm.J, np.ones(k), dq_m, 5.0), 0.05,
-                                              0.05)
-        tau_s, lam_s, cond_s = ts.side_torque(tsl.A, tsl.J, v_s, ts.hold_torque(tsl.c, tsl.J, np.ones(k), dq_s, 5.0),
-                                              0.05, 0.05)
+        h_m = ts.hold_torque(tm.c, tm.J, np.ones(k), dq_m, 5.0, 0.1 * dq_m, 50.0)
+        h_s = ts.hold_torque(tsl.c, tsl.J, np.ones(k), dq_s, 5.0, 0.1 * dq_s, 50.0)
+        tau_m, lam_m, cond_m = ts.side_torque(tm.A, tm.J, v_m, h_m, 0.05, 0.05)
+        tau_s, lam_s, cond_s = ts.side_torque(tsl.A, tsl.J, v_s, h_s, 0.05, 0.05)
         assert lam_m == 0.0 and lam_s == 0.0 and cond_m > 0.05 and cond_s > 0.05  # far from a singularity
         uP2, uF2 = ts.virtual(c, tm.A, tsl.A, tau_m, tau_s)
         np.testing.assert_allclose(uP2, u_P, rtol=1e-11, atol=1e-11 * np.abs(u_P).max())
@@ -192,9 +192,10 @@ def test_an_arm_held_at_rest_stays_at_rest(path):
     a_s0 = ts.drift(tsl.A, tsl.c, tsl.J, f_e, tsl.dJdq)
     big = 1e9 * np.ones(max(p.master.n, p.slave.n))
     L = np.array(binomial_gains(3, 100.0))
+    h_m = ts.hold_torque(tm.c, tm.J, f_h, z_m, 3.0, z_m, 50.0)
+    h_s = ts.hold_torque(tsl.c, tsl.J, f_e, z_s, 3.0, z_s, 50.0)
     r = ts.control_step(c, L, np.zeros((k, 3)), L, np.zeros((k, 3)), False, 1e-4, tm.x, tm.dx, tsl.x, tsl.dx, f_h, f_e,
-                        True, tm.A, tsl.A, tm.J, tsl.J, a_m0, a_s0, ts.hold_torque(tm.c, tm.J, f_h, z_m, 3.0),
-                        ts.hold_torque(tsl.c, tsl.J, f_e, z_s, 3.0), -big[:p.master.n], big[:p.master.n],
+                        True, tm.A, tsl.A, tm.J, tsl.J, a_m0, a_s0, h_m, h_s, -big[:p.master.n], big[:p.master.n],
                         -big[:p.slave.n], big[:p.slave.n])
     tau_m, tau_s = r[0], r[1]
     np.testing.assert_allclose(tau_m, tm.c + tm.J.T @ f_h, rtol=1e-9, atol=1e-9)
@@ -265,10 +266,11 @@ def test_the_laws_compile_with_numba_and_give_the_same_bits():
     c = law(k, k_null=2.0)
     L = np.array(binomial_gains(3, 100.0))
     f_h, f_e = np.array([0.3, -0.2, 0.5]), np.array([5.0, 1.0, -20.0])
+    a_m0, a_s0 = ts.drift(tm.A, tm.c, tm.J, f_h, tm.dJdq), ts.drift(tsl.A, tsl.c, tsl.J, f_e, tsl.dJdq)
     args = (c, L, np.full((k, 3), 0.01), L, np.full((k, 3), -0.02), True, 1e-4, tm.x, tm.dx, tsl.x, tsl.dx, f_h,
-            f_e, True, tm.A, tsl.A, tm.J, tsl.J, ts.drift(tm.A, tm.c, tm.J, f_h, tm.dJdq), ts.drift(tsl.A, tsl.c, tsl.J, f_e,
-                                                                                            tsl.dJdq),
-            ts.hold_torque(tm.c, tm.J, f_h, dq_m, 2.0), ts.hold_torque(tsl.c, tsl.J, f_e, dq_s, 2.0),
+            f_e, True, tm.A, tsl.A, tm.J, tsl.J, a_m0, a_s0,
+            ts.hold_torque(tm.c, tm.J, f_h, dq_m, 2.0, -dq_m, 20.0),
+            ts.hold_torque(tsl.c, tsl.J, f_e, dq_s, 2.0, -dq_s, 20.0),
             nom.pair.master.lo, nom.pair.master.hi, nom.pair.slave.lo, nom.pair.slave.hi)
     py = ts.control_step(*args)
 
