@@ -229,3 +229,40 @@ def test_the_users_pair_of_docs_robots_md_loads_and_runs(tmp_path):
     late = r["t"] > 0.1
     assert np.all(np.isfinite(r["e_P"])) and np.abs(r["x_m"][late]).max() > 1e-4
     assert np.abs(r["e_P"][late]).max() < 1e-6
+
+
+def test_physics_arm_imports_nothing_from_control():
+    """The arms' physics stands below the controllers: it takes the laws, never teleop_mj.control."""
+    import ast
+
+    tree = ast.parse((ROOT / "teleop_mj" / "physics" / "arm.py").read_text())
+    names = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    names += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    assert names and not [n for n in names if n and n.startswith("teleop_mj.control")]
+
+
+@pytest.mark.parametrize("args, want", [(["--duration", "0"], "--duration 0.0: must be > 0"),
+                                        (["--model", "nope.xml"], "nope.xml: no such file"),
+                                        (["--methods", "pid"], "unknown method 'pid'")])
+def test_the_demo_refuses_bad_input_in_one_line(args, want, tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "arm2_demo.py"), *args, "--json", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and want in p.stderr, (p.returncode, p.stderr)
+    assert p.stdout == "" and not (tmp_path / "o").exists()
+
+
+def test_the_demo_runs_and_reports(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "demo.json"
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "arm2_demo.py"), "--duration", "0.05", "--json",
+                        str(out)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(out.read_text())
+    assert [x["method"] for x in r["runs"]] == ["endob", "baseline"]
+    assert all(x["status"] == "ok" and x["speed_ratio"] > 1 for x in r["runs"]) and r["bare_mj_step_us"] > 0
