@@ -127,6 +127,9 @@
         <geom name="body_foot_right" class="foot" type="box" size="0.3 0.04 0.155" pos="0 -0.18 0.155" material="crate"/>
         <site name="body_site" pos="0 0 0.3"/>
       </body>
+      <!-- the body's guide rails (visual), beside the crate, tall enough for 0.7 m of lift -->
+      <geom name="guide_rail_left" class="visual" type="box" size="0.015 0.015 0.75" pos="1.2321 0.18 0.75" material="steel"/>
+      <geom name="guide_rail_right" class="visual" type="box" size="0.015 0.015 0.75" pos="1.2321 -0.18 0.75" material="steel"/>
     </body>
   </worldbody>
 
