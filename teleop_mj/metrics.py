@@ -15,6 +15,24 @@ A run of several operator cycles (``operator.cycles``) also gets per-cycle metri
 Every hop: ``lift_offs_s``, ``touch_downs_s`` (``lifts`` their count; ``lift_off_s``, ``touch_down_s``
 the first). ``saturated_fraction``: control steps with an applied torque at teleop.tau_max. Metrics a
 controller cannot have (the estimates' errors without an observer) are None (n/a).
+
+Delayed errors (``delayed``). Over a channel the slave cannot know where the master is now, only where
+it was T_fwd ago, nor the master the body's force now. The errors a delayed teleoperator can make zero are
+
+    e_P_D(t) = s_m(t - T_fwd) - alpha s_s(t),    e_F_D(t) = f_h(t) + beta f_e(t - T_bwd),
+
+and e_P - e_P_D = s_m(t) - s_m(t - T_fwd) ~ ds_m/dt T_fwd: ``e_P_floor`` = |ds_m/dt| T_fwd is the part of e_P
+no controller removes. T_fwd, T_bwd are the realised delays: the age of the data each site held at the
+sample (network signals rx_age_s, rx_age_m: whole control steps, jitter and loss included; nan before the
+first packet, which leaves those samples out). A centralised run has T = 0: e_P_D = e_P, e_F_D = e_F.
+Each gets max and RMS per window like e_P.
+
+Two-port energy (``two_port_energy``): the scaled teleoperator's energy balance at its physical ports,
+the hand and the body, whatever the controller: E_2port(t) = integral of (P_h - alpha beta P_e) with
+P_h = -f_h ds_m_tip the power the hand puts in and P_e = f_e ds_s_tip the power the slave tip gives the
+body (the ideal s_m = alpha s_s, f_h = -beta f_e makes P_h = alpha beta P_e: E_2port = 0). E_2port >= 0:
+the teleoperator generated no energy (master-scaled joules) as seen from its two ports. The tip heights'
+forward differences, the forces held over each sample. Result's signal ``E_2port``; ``E_2port_min_J``.
 """
 
 from __future__ import annotations
@@ -93,8 +111,9 @@ def compute(result) -> dict:
     m: dict = {"lift_off_s": events[0][0] if events else None, "touch_down_s": events[0][1] if events else None,
                "lifts": len(events)}
     m.update(hops(events))
+    late = delayed(result)
     for wname, mask in w.items():
-        m.update(_errors(result, mask, both, wname))
+        m.update(_errors(result, mask, both, wname, late))
     m["lifted_window_s"] = float(w["lifted"].sum() * result.sample_dt)
     end = events[0][0] if events else turns(result)[0] - TURN_EXCLUSION
     m["e_P_settle_s"] = _settle(t, result["e_P"], E_P_BOUND, end)
@@ -107,6 +126,8 @@ def compute(result) -> dict:
         m[f"{tau}_total_variation"] = _reduce(lambda x: np.abs(np.diff(x)).sum(), result[tau])
     m["saturated_fraction"] = _reduce(np.mean, result["saturated"])
     m.update(result.loop_stats)  # every control step's, where the log is decimated
+    E = result["E_2port"]
+    m["E_2port_min_J"], m["E_2port_final_J"] = _reduce(np.min, E), (float(E[-1]) if E.size else None)
     m.update(network_metrics.compute(result))
     m.update(unreadable(result, m))
     if result.scenario.operator.cycles > 1:
@@ -146,10 +167,12 @@ def _settle(t: np.ndarray, e: np.ndarray, bound: float, end: float) -> float | N
     return float(t[last + 1]) if last + 1 < span.sum() else None
 
 
-def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str) -> dict:
+def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str, late: dict | None = None) -> dict:
     m = {}
     for sig in ("e_P", "e_P_tip", "e_F"):
         m[f"{sig}_max_{wname}"], m[f"{sig}_rms_{wname}"] = _max_rms(result[sig], mask)
+    for sig, x in (late if late is not None else delayed(result)).items():
+        m[f"{sig}_max_{wname}"], m[f"{sig}_rms_{wname}"] = _max_rms(x, mask & np.isfinite(x))
     m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)[1]
     m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)[1]
     return m
@@ -174,3 +197,53 @@ def _per_cycle(result, w: dict, both: np.ndarray) -> list[dict]:
             c[f"{sig}_max_lifted"], c[f"{sig}_rms_lifted"] = _max_rms(result[sig], w["lifted"] & span)
         out.append(c)
     return out
+
+
+# ---- issue 22: the delayed errors and the two-port energy at the physical ports (module docstring)
+
+
+def realised_delays(result) -> tuple[np.ndarray, np.ndarray]:
+    """(T_fwd, T_bwd) [s] per sample: the age of the master's data the slave held (rx_age_s) and of the
+    slave's data the master held (rx_age_m); zeros for a centralised run; nan before the first packet."""
+    if "rx_age_s" in result.signals and "rx_age_m" in result.signals:
+        return result["rx_age_s"], result["rx_age_m"]
+    z = np.zeros_like(result.t)
+    return z, z
+
+
+def _delayed(t: np.ndarray, x: np.ndarray, lag: np.ndarray) -> np.ndarray:
+    """x(t - lag) per sample; exact on samples (lags in whole logged samples), linear between them (a
+    decimated log); nan where lag is nan or reaches before the log."""
+    if not t.size:
+        return x.copy()
+    back = t - np.nan_to_num(lag, nan=0.0)
+    out = np.interp(back, t, x)
+    out[~np.isfinite(lag) | (back < t[0] - 1e-12)] = np.nan
+    return out
+
+
+def delayed(result) -> dict[str, np.ndarray]:
+    """The delayed errors e_P_D, e_F_D and the floor e_P_floor = |ds_m/dt| T_fwd [m, N, m] (module docstring)."""
+    t = result.t
+    T_fwd, T_bwd = realised_delays(result)
+    alpha, beta = result.scenario.teleop.alpha, result.scenario.teleop.beta
+    s_m = result["s_m"]
+    ds_m = np.gradient(s_m, t) if t.size > 1 else np.zeros_like(s_m)
+    return {"e_P_D": _delayed(t, s_m, T_fwd) - alpha * result["s_s"],
+            "e_F_D": result["f_h"] + beta * _delayed(t, result["f_e"], T_bwd),
+            "e_P_floor": np.abs(ds_m) * T_fwd}
+
+
+def two_port_energy(result) -> np.ndarray:
+    """E_2port(t) [J, master scale] of ``result`` (a Result, or anything with its signals and scenario)."""
+    tp = result.scenario.teleop
+    return two_port_trace(result["f_h"], result["s_m_tip"], result["f_e"], result["s_s_tip"], tp.alpha, tp.beta)
+
+
+def two_port_trace(f_h, s_m_tip, f_e, s_s_tip, alpha: float, beta: float) -> np.ndarray:
+    """E_2port per sample [J] (module docstring), 0 at the first: forward differences of the tip heights,
+    the forces held over each sample."""
+    if not np.size(s_m_tip):
+        return np.zeros(0)
+    P = -f_h[:-1] * np.diff(s_m_tip) - alpha * beta * f_e[:-1] * np.diff(s_s_tip)
+    return np.concatenate(([0.0], np.cumsum(P)))

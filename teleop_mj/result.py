@@ -4,7 +4,7 @@ Signals (SI units; s_* in m, f_* in N, tau_* in N m, u_P in m/s^2, u_F in N/s):
 
     t, s_h, s_h_ref, s_m, s_s, s_e, f_h, f_e, e_P, de_P, e_F, u_P, u_F, tau_m, tau_s,
     d_P, d_P_hat, d_F, d_F_hat, contact_h, contact_e, saturated (0/1), q_m, dq_m, q_s, dq_s, ds_e,
-    s_m_tip, s_s_tip, e_P_tip, and tau_m_applied, tau_s_applied.
+    s_m_tip, s_s_tip, e_P_tip, tau_m_applied, tau_s_applied, and E_2port.
 
 tau_m, tau_s are the torques the controller computed at the sample; tau_m_applied, tau_s_applied
 those the motors apply over it: the same unless sim.compute_delay > 0, when they are the torques
@@ -20,7 +20,8 @@ simulated motion (MODEL_NOTES): d_P = dde_P - u_P' - f_1n and d_F = de_F - u_F' 
 derivatives as forward differences over the control step (exactly what the observers see) and
 u' the virtual inputs the applied (clipped) torques produce (tau_*_applied: under a computation
 delay the observers, fed the torques just computed, see d_P plus the difference). d_F, like d_F_hat, is 0 unless both
-contacts hold (eq. 12 holds only then).
+contacts hold (eq. 12 holds only then). E_2port [J] is the scaled teleoperator's energy at its physical
+ports, the hand and the body (teleop_mj.metrics.two_port_trace; >= 0: no energy generated).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj.control.nominal import NominalModel
+from teleop_mj.metrics import two_port_trace
 
 # columns of the per-step log written by teleop_mj.engine.python
 LOG_COLUMNS = ("t", "s_h", "s_h_ref", "q_m", "dq_m", "q_s", "dq_s", "s_e", "ds_e", "f_h", "f_e",
@@ -43,7 +45,8 @@ NEXT_COLUMNS = ("dq_m_next", "dq_s_next", "f_h_next", "f_e_next", "q_m_next", "q
 
 SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_P", "e_F", "u_P", "u_F",
            "tau_m", "tau_s", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h", "contact_e", "saturated",
-           "q_m", "dq_m", "q_s", "dq_s", "ds_e", "s_m_tip", "s_s_tip", "e_P_tip", "tau_m_applied", "tau_s_applied")
+           "q_m", "dq_m", "q_s", "dq_s", "ds_e", "s_m_tip", "s_s_tip", "e_P_tip", "tau_m_applied", "tau_s_applied",
+           "E_2port")
 
 FLAGS = ("contact_h", "contact_e", "saturated")
 
@@ -157,9 +160,13 @@ class Result:
         with np.load(folder / "timeseries.npz") as npz:
             # a result saved before the applied torques were logged: they were the computed ones
             signals = {k: npz[k if k in npz.files else k.removesuffix("_applied")].astype(np.float64)
-                       for k in SIGNALS}
+                       for k in SIGNALS if k in npz.files or k != "E_2port"}
             network = tuple(k for k in npz.files if k not in SIGNALS)
             signals.update({k: npz[k].astype(np.float64) for k in network})
+        if "E_2port" not in signals:  # saved before E_2port was a signal: derived from the saved ones
+            tp = Scenario.from_dict(summary["parameters"]).teleop
+            signals["E_2port"] = two_port_trace(signals["f_h"], signals["s_m_tip"], signals["f_e"], signals["s_s_tip"],
+                                                tp.alpha, tp.beta)
         result = cls(network=network, channel=summary.get("channel") or {}, signals=signals,
                      scenario=Scenario.from_dict(summary["parameters"]), controller=summary["controller"],
                      control_dt=summary["control_dt_s"], steps=summary["steps"], wall_s=summary["wall_s"],
@@ -231,6 +238,7 @@ def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, cont
     tip = np.sin if tip_map == "sine" else (lambda q: q)
     s["s_m_tip"], s["s_s_tip"] = l_m * tip(q_m), l_s * tip(q_s)
     s["e_P_tip"] = s["s_m_tip"] - alpha * s["s_s_tip"]
+    s["E_2port"] = two_port_trace(raw["f_h"], s["s_m_tip"], raw["f_e"], s["s_s_tip"], alpha, beta)
     f_1n, f_2n = md.f_n(q_m, raw["dq_m"], q_s, raw["dq_s"], raw["f_h"], raw["f_e"])
     u_P_applied, u_F_applied = md.virtual(raw["tau_m_applied"], raw["tau_s_applied"], q_m, q_s)
     e_F_next = raw["f_h_next"] + beta * raw["f_e_next"]

@@ -13,12 +13,8 @@ For each family (one scenario key, a few values) and each controller (default th
   judged by ``margin.verdict``, with its precision there and ``E_2port_min_J``.
 
 ``E_2port``: the paper's method sends states, not a power pair, so the channel has no E_net of TDPA's
-kind. What it can be asked is whether the whole scaled teleoperator is passive as a two-port between the
-hand and the body: E_2port(t) = integral of (P_h - alpha beta P_e), P_h = -f_h ds_m_tip the power the
-hand puts in, P_e = f_e ds_s_tip the power the slave tip gives the body (the ideal s_m = alpha s_s,
-f_h = -beta f_e makes P_h = alpha beta P_e: E_2port = 0). E_2port >= 0: the teleoperator generated no
-energy (in master-scaled joules) as seen from its two ports. Velocities are forward differences of the
-logged tip heights.
+kind; what it can be asked is whether the scaled teleoperator is passive as a two-port between the hand
+and the body: every run's signal E_2port (teleop_mj.metrics, its docstring; >= 0: no energy generated).
 
 The output folder (never an existing non-empty one) gets tradeoff.json (every point, every probe),
 tradeoff.md and tradeoff.csv (the table) and tradeoff.png (the curve).
@@ -36,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj.analysis import margin
+from teleop_mj.metrics import two_port_energy  # E_2port(t) of a result: one function, every run's signal
 from teleop_mj.usage import EXIT_OK
 
 
@@ -70,15 +67,6 @@ TRANSIENT = ("e_P_tip_rms_after_1s", "e_F_rms_after_1s")
 TARGETS = (("0", 0, 0.0), ("1 step", 1, 0.0), ("10 ms", 0, 0.010), ("100 ms", 0, 0.100))
 
 
-def two_port_energy(result) -> np.ndarray:
-    """E_2port(t) [J, master scale] (the module docstring): the scaled teleoperator's energy balance at its
-    two ports, 0 at t = 0; forward differences of the tip heights, the forces held over each sample."""
-    t, s_m, s_s = result.t, result["s_m_tip"], result["s_s_tip"]
-    tp = result.scenario.teleop
-    P = -result["f_h"][:-1] * np.diff(s_m) - tp.alpha * tp.beta * result["f_e"][:-1] * np.diff(s_s)
-    return np.concatenate(([0.0], np.cumsum(P))) if t.size else np.zeros(0)
-
-
 def target_probe(sc, name: str, cd: int, rtt: float, crit: margin.Criteria, duration: float, seed: int) -> dict:
     """One run at compute_delay cd and a constant round trip rtt: the verdict, its metrics, min E_2port."""
     from teleop_mj.engine import simulate
@@ -87,7 +75,7 @@ def target_probe(sc, name: str, cd: int, rtt: float, crit: margin.Criteria, dura
     m = int(round(rtt / (2 * T)))
     r = simulate(margin.probe_scenario(sc, m, tdpa=False, compute_delay=cd, duration=duration), name, seed=seed)
     ok, why, seen = margin.verdict(r, crit)
-    E = two_port_energy(r) if r.t.size > 1 else np.zeros(1)
+    E = r["E_2port"] if r.t.size > 1 else np.zeros(1)
     met = r.metrics()
     return {"compute_delay": cd, "rtt_s": 2 * m * T, "passed": ok, "why": why,
             **{k: met.get(k) for k in ("e_P_rms_lifted", *TRANSIENT)}, **seen,
