@@ -22,6 +22,9 @@ why (levels measured on the default 10 s lift run, dt = 1e-4 s, every method):
   default run's levels are 2.2e-4 m / 1.7e-3 N (endob), 2.3e-4 m / 1.3e-2 N (ndob), 6.4e-4 m /
   7.8e-2 N (baseline, the worst): the thresholds are 15x and 13x above the worst method. Runs shorter
   than 1 s have no steady window and are not checked.
+* **TDPA's guarantee** (passivity.tdpa on): a cap of its controllers bound, or min E_net fell below minus
+  one period's port energy E_step_max_J; and the carried remainder: the deficit the controllers asked of
+  saturated motors and carried (tdpa_carried_max_m_J, _s_J) grew past E_step_max_J.
 * **MuJoCo warnings** of any kind, and a run that **diverged** or was **interrupted** (its metrics
   cover only the part before it stopped).
 """
@@ -92,13 +95,21 @@ def check(result, metrics: dict) -> list[str]:
 
 def passivity_warnings(result, metrics: dict) -> list[str]:
     """TDPA on: a cap of its controllers bound (passivity.a_max at the impedance ports, coupling.dv_max at
-    the admittance ones), or min E_net fell below minus one control period's port energy (E_step_max_J)."""
+    the admittance ones), or min E_net fell below minus one control period's port energy (E_step_max_J);
+    and, apart, the carried remainder grew: the deficit the motors' clip left in W (tdpa_carried_max_*_J,
+    teleop_mj.laws.passivity.book) past E_step_max_J."""
     if not result.scenario.passivity.tdpa or metrics.get("tdpa_capped_fraction_m") is None:
         return []
     fm, fs = metrics["tdpa_capped_fraction_m"], metrics["tdpa_capped_fraction_s"]
     e_min, e_step = metrics.get("E_net_min_J"), metrics.get("E_step_max_J", 0.0)
+    out = []
     if (fm > 0 or fs > 0) or (e_min is not None and e_min < -e_step):
-        return [f"passivity was not guaranteed: TDPA's controllers hit their cap (passivity.a_max,"
-                f" coupling.dv_max) in {fm:.1%} (master) and {fs:.1%} (slave) of the control steps; worst"
-                f" E_net = {e_min:.3g} J (one period's port energy: {e_step:.3g} J)"]
-    return []
+        out.append(f"passivity was not guaranteed: TDPA's controllers hit their cap (passivity.a_max,"
+                   f" coupling.dv_max) in {fm:.1%} (master) and {fs:.1%} (slave) of the control steps; worst"
+                   f" E_net = {e_min:.3g} J (one period's port energy: {e_step:.3g} J)")
+    cm, cs = metrics.get("tdpa_carried_max_m_J") or 0.0, metrics.get("tdpa_carried_max_s_J") or 0.0
+    if max(cm, cs) > e_step:
+        out.append(f"TDPA's dissipation was cut by the motors' torque limit and the remainder grew: up to {cm:.3g} J"
+                   f" (master) and {cs:.3g} J (slave) carried in the observers' balance, more than one period's port"
+                   f" energy ({e_step:.3g} J); the motors could not keep the channel passive (worst E_net = {e_min:.3g} J)")
+    return out

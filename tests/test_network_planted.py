@@ -197,13 +197,13 @@ def _half(name, side, act):
 
 def _first_action(name, side, E_there=0.0):
     """Step a TDPA half (acting) and its twin (observing only) on the same constant inputs until the controller
-    acts; returns (acting, twin, E_out before that step, its torque, the twin's torque)."""
+    acts; returns (acting, twin, E_out up to that step, its torque, the twin's torque)."""
     local, remote = PORT_CASES[name, side]
     act, twin = _half(name, side, True), _half(name, side, False)
     for _ in range(5):
-        E_out = act.port.E_out
         act.send(local), twin.send(local)
         tau, tau_twin = act.step(local, (*remote, E_there)), twin.step(local, (*remote, E_there))
+        E_out = act.port.E_out  # this step's output included: the observer counts it before the controller acts
         if act.port.damping:
             return act, twin, E_out, tau, tau_twin
         assert tau == tau_twin and act.half.F_c == twin.half.F_c

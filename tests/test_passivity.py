@@ -15,26 +15,30 @@ T = 1e-3
 
 
 def test_observer_idle_while_the_other_side_supplies_enough():
-    """Output at 2 W, the other side reports 3 W of input: W grows by 1 W x T a step, nothing acts."""
+    """Output at 2 W, the other side reports 3 W of input (this step's included): W grows by 1 W x T a step,
+    this step's output counted; nothing acts."""
     port = PassivityPort("impedance", period=T)
     for k in range(100):
-        a = port.step(0.0, 2.0, -2.0, 1.0, E_in_there=3.0 * k * T)
+        a = port.step(0.0, 2.0, -2.0, 1.0, E_in_there=3.0 * (k + 1) * T)
         assert a == 0.0
-        assert port.W == pytest.approx(3.0 * k * T - 2.0 * k * T)
+        assert port.W == pytest.approx((k + 1) * T)
     assert port.E_out == pytest.approx(200 * T)
 
 
 @pytest.mark.parametrize("v", [0.5, -2.0])
 def test_impedance_controller_dissipates_exactly_the_deficit(v):
-    """Constant output p = 4 W into a side that supplies nothing: from step 1 on, each step's damping
-    a = p / v^2 dissipates the previous step's output exactly (W after the controller stays 0)."""
+    """Constant output p = 4 W into a side that supplies nothing: the observer counts the current sample before
+    the controller acts (Hannaford-Ryu), so from the first step on each step's damping a = p / v^2 dissipates
+    that step's output exactly and W after the controller stays 0."""
     p = 4.0
     port = PassivityPort("impedance", period=T)
-    damping = [port.step(0.0, p, -p / v, v, 0.0) for _ in range(50)]
-    assert damping[0] == 0.0
-    assert damping[1:] == pytest.approx([p / v**2] * 49, rel=1e-9)
-    assert port.W == pytest.approx(0.0, abs=1e-15)
-    assert port.E_pc == pytest.approx(49 * p * T)
+    damping, W = [], []
+    for _ in range(50):
+        damping.append(port.step(0.0, p, -p / v, v, 0.0))
+        W.append(port.W)
+    assert damping == pytest.approx([p / v**2] * 50, rel=1e-9)
+    assert W == pytest.approx([0.0] * 50, abs=1e-15)
+    assert port.E_pc == pytest.approx(50 * p * T)
     assert port.E_out == pytest.approx(50 * p * T)
 
 
@@ -44,8 +48,8 @@ def test_damping_limit_leaves_the_rest_of_the_deficit():
     port = PassivityPort("impedance", period=T, a_max=a_max)
     for k in range(20):
         port.step(0.0, p, -p, v, 0.0)
-    # after step k = 19: E_out = 20 p T, E_pc = 19 a_max T
-    assert port.W == pytest.approx(-(20 * p - 19 * a_max) * T + p * T)
+    # after step k = 19: E_out = 20 p T, E_pc = 20 a_max T
+    assert port.W == pytest.approx(-(20 * p - 20 * a_max) * T)
     assert port.damping == a_max
 
 
@@ -53,11 +57,9 @@ def test_admittance_controller_acts_on_the_force():
     """Admittance type: v <- v + c F with c = -W / (T F^2), capped so |c F| <= dv_max."""
     p, F = 4.0, 8.0
     port = PassivityPort("admittance", period=T)
-    port.step(0.0, p, F, -p / F, 0.0)
-    c = port.step(0.0, p, F, -p / F, 0.0)
-    assert c == pytest.approx(p / F**2)
+    assert port.step(0.0, p, F, -p / F, 0.0) == pytest.approx(p / F**2)  # this step's output, this step
+    assert port.step(0.0, p, F, -p / F, 0.0) == pytest.approx(p / F**2)
     capped = PassivityPort("admittance", period=T, dv_max=0.1)
-    capped.step(0.0, p, F, -p / F, 0.0)
     assert capped.step(0.0, p, F, -p / F, 0.0) == pytest.approx(0.1 / F)
 
 
@@ -93,12 +95,12 @@ class _Half:
 def test_wrapper_sends_its_input_energy_one_step_late():
     h = TDPA(_Half(), period=T)
     assert h.PAYLOAD == ("x", "E_in_m")
-    assert h.LOG == ("E_in_m", "E_out_m", "damping_m", "capped_m")
+    assert h.LOG == ("E_in_m", "E_out_m", "damping_m", "capped_m", "carried_m")
     loc = LocalReading(dq=0.5)
     assert h.send(loc) == (1.0, 0.0)
     h.step(loc, None)
     assert h.send(loc) == (1.0, pytest.approx(1.0 * T))  # E_in up to the previous step
-    assert h.log_values() == (pytest.approx(T), 0.0, 0.0, 0.0)
+    assert h.log_values() == (pytest.approx(T), 0.0, 0.0, 0.0, 0.0)
 
 
 def test_no_port_refused():
@@ -152,29 +154,34 @@ def rig(name, *, round_trip, tdpa, duration):
 
 
 @pytest.mark.parametrize("name", ["pf", "pp", "wave"])
-def test_zero_delay_tdpa_never_acts(name):
-    """A zero-delay link carrying a power pair is lossless step by step: E_net = 0 exactly (pp, pf), no damping.
-    The wave loop holds one step of waves in transit at zero link delay (its one-step delay): E_net >= 0."""
+def test_zero_delay_tdpa_acts_only_on_the_one_step_lag_of_the_energy_sent(name):
+    """A zero-delay link: the observer counts this step's output, the other side's input of this step arrives with
+    the next packet; the controller dissipates that one sample where the output rises (pp, pf), W stays >= 0
+    after every step, and the run stays within 2 % of the plain one. The wave loop's energy balance is in the
+    waves it holds (one step in transit): it never acts."""
     result, rec = rig(name, round_trip=0.0, tdpa=True, duration=2.0)
     assert result.status == "ok"
-    E_net = rec.column("E_net")
-    assert np.all(E_net == 0.0) if name != "wave" else (np.all(E_net >= 0.0) and E_net.max() > 0.0)
-    assert np.all(rec.column("damping_m") == 0.0) and np.all(rec.column("damping_s") == 0.0)
+    assert rec.column("E_net").min() >= -1e-12
     assert rec.column("E_in_m")[-1] > 0.01  # the ports did exchange energy
-    if name == "pf":
-        plain, _ = rig(name, round_trip=0.0, tdpa=False, duration=2.0)
+    plain, _ = rig(name, round_trip=0.0, tdpa=False, duration=2.0)
+    acted = (rec.column("damping_m") > 0).any() or (rec.column("damping_s") > 0).any()
+    if name == "wave":
+        assert not acted
         for sig in ("s_m", "s_s", "f_h", "f_e", "tau_m", "tau_s"):
             assert np.array_equal(plain[sig], result[sig])
+    else:
+        assert acted and np.mean(rec.column("damping_s") > 0) < 0.3
+        assert np.abs(result["s_s"] - plain["s_s"]).max() < 0.02 * plain["s_s"].max()
 
 
 def test_long_delay_tdpa_keeps_the_channel_passive():
     """pp at 100 ms round trip: the plain coupling's channel generates energy (E_net < 0); with TDPA the
-    observers' balance stays >= 0 but for steps where the port barely moves (v ~ 0) or the damping limit
-    binds, which leave a residual four orders of magnitude smaller."""
+    observers' balance stays >= 0 after every step (the current sample counted before the controller acts) but
+    for steps where the port barely moves (v ~ 0): a residual below 1e-9 J."""
     plain, rec = rig("pp", round_trip=0.1, tdpa=False, duration=3.0)
     assert rec.column("E_net").min() < -0.1
     assert np.all(rec.column("damping_m") == 0.0)
     passive, rec = rig("pp", round_trip=0.1, tdpa=True, duration=3.0)
     assert passive.status == "ok"
-    assert rec.column("E_net").min() > -1e-4
+    assert rec.column("E_net").min() > -1e-9
     assert (rec.column("damping_m") > 0).any() and (rec.column("damping_s") > 0).any()

@@ -25,17 +25,22 @@ def passivity_warning(warnings):
     return [w for w in warnings if w.startswith("passivity was not guaranteed")]
 
 
-@pytest.mark.parametrize("name, delay, duration", [("pp", 0.5, 1.5), ("pf", 0.05, 1.5)])
-def test_uncapped_tdpa_keeps_min_E_net_within_one_period(name, delay, duration):
-    """The defaults have no cap: every deficit is dissipated in the step after it appears, so the observers'
-    balance never falls below minus one control period's port energy, and no warning is given."""
-    r, m, warnings = tdpa_run(name, delay, duration)
+@pytest.mark.parametrize("name, delay", [("pp", 0.5), ("pf", 0.05), ("4ch", 0.1)])
+def test_the_standard_observer_leaves_no_deficit_but_what_the_motor_could_not_apply(name, delay):
+    """Issue 22, item 2 (one way delays): the observer counts the current sample before the controller acts, so
+    an uncapped controller leaves W >= 0 after every step (to rounding: -1e-9 J) except for the deficit the
+    motor's torque limit kept it from dissipating, which it carries (carried_m, carried_s). pf at 50 ms and 4ch at
+    100 ms: min E_net >= -1e-9 J itself. pp at 0.5 s saturates its slave: what is carried is warned about."""
+    r, m, warnings = tdpa_run(name, delay, 3.0, **({"coupling.C_2": 1.5} if name == "4ch" else {}))
     assert r.status == "ok"
     assert m["tdpa_active_fraction_m"] > 0 or m["tdpa_active_fraction_s"] > 0  # TDPA did act
-    assert m["E_step_max_J"] > 0
-    assert m["E_net_min_J"] >= -m["E_step_max_J"]
     assert m["tdpa_capped_fraction_m"] == m["tdpa_capped_fraction_s"] == 0.0
-    assert passivity_warning(warnings) == []
+    assert np.min(r["E_net"] + r["carried_m"] + r["carried_s"]) >= -1e-9
+    carried = [w for w in warnings if w.startswith("TDPA's dissipation was cut")]
+    if name == "pp":
+        assert m["tdpa_carried_max_s_J"] > m["E_step_max_J"] and m["E_net_min_J"] < -1e-9 and carried
+    else:
+        assert m["E_net_min_J"] >= -1e-9 and passivity_warning(warnings) == [] and carried == []
 
 
 def test_a_cap_that_binds_is_counted_and_warned():
@@ -177,7 +182,7 @@ class Fake(SimpleNamespace):
 def fake_result(t, s_e):
     zeros = np.zeros(t.size)
     base = {name: zeros for name in ("e_P", "e_P_tip", "e_F", "d_P", "d_P_hat", "d_F", "d_F_hat", "contact_h",
-                                     "contact_e", "f_e", "f_h", "tau_m", "tau_s", "saturated")}
+                                     "contact_e", "f_e", "f_h", "tau_m", "tau_s", "saturated", "s_m", "s_s", "E_2port")}
     return Fake(t=t, signals={"t": t, "s_e": s_e, **base}, scenario=LIFT.replace({"sim.duration": float(t[-1])}),
                 sample_dt=float(t[1] - t[0]), loop_stats={}, network=())
 

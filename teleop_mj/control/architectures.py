@@ -103,6 +103,12 @@ class _Half:
                                  pc, dv_drift)
         return tau
 
+    def free_torque(self, local, remote, pc: float, dv_drift: float = 0.0) -> float:
+        """Its step's torque before the clip, the state left as it is (TDPA's book: what the motor applies)."""
+        have = remote is not None
+        return self._step(law.unlimited(self.c), self.s, local.q, local.dq, local.f, have,
+                          remote if have else self._rx0, pc, dv_drift)[0]
+
     def log_values(self) -> tuple:
         return (self.s.F_c,)
 

@@ -39,7 +39,7 @@ F_C, DRIFT = arch.Tracking._fields.index("F_c"), arch.Tracking._fields.index("dr
 assert all(s._fields[0] == "F_c" for s in (arch.ForceMaster, arch.FourChannel, arch.WaveMaster, arch.WaveSlave))
 PS_E_IN, PS_W = tdpa.State._fields.index("E_in"), tdpa.State._fields.index("W")
 # the port's logged fields, in TDPA.LOG's order after the half's own
-PS_LOG = tuple(tdpa.State._fields.index(n) for n in ("E_in", "E_out", "damping", "capped"))
+PS_LOG = tuple(tdpa.State._fields.index(n) for n in ("E_in", "E_out", "damping", "capped", "carried"))
 
 
 def put(P, at: int, half) -> None:
@@ -64,7 +64,7 @@ def received(kind):
 
 @njit
 def log_size(kind):
-    """Its network columns: F_c (and drift: pp, pf slaves), then E_in, E_out, damping, capped."""
+    """Its network columns: F_c (and drift: pp, pf slaves), then E_in, E_out, damping, capped, carried."""
     return (2 if kind == PF_SLAVE or kind == PP_SLAVE else 1) + len(PS_LOG)
 
 
@@ -162,6 +162,11 @@ def step(P, at, row, x, q, dq, f, have, rx):
     drift = s[DRIFT] if kind == PF_SLAVE or kind == PP_SLAVE else 0.0
     ps = tdpa.step(tdpa.Port(*block(P, at + SITE_PORT, N_PORT)), tdpa.State(*block(row, x, N_PS)), p_in, p_out, F,
                    v, E_there, drift)
+    if ps.booked > 0.0:  # only the dissipation the motor applies stays booked (tdpa.book)
+        cu = arch.unlimited(c)
+        ps = tdpa.book(ps, tdpa.applied(_step(kind, cu, row, h, q, dq, f, have, rx, 0.0, ps.dv_drift)[0],
+                                        _step(kind, cu, row, h, q, dq, f, have, rx, ps.damping, ps.dv_drift)[0],
+                                        c.tau_max))
     tau, sat, s = _step(kind, c, row, h, q, dq, f, have, rx, ps.damping, ps.dv_drift)
     store(row, h, s)
     store(row, x, ps)
@@ -171,7 +176,7 @@ def step(P, at, row, x, q, dq, f, have, rx):
 @njit
 def log(P, at_m, at_s, row_m, row_s, x, NET, k, have_m, rx_m, have_s, rx_s):
     """TwoSites.network_row from column k on: the payloads as received (nan before the first), each half's
-    F_c (and drift), its port's E_in, E_out, damping, capped, and E_net = W_m + W_s."""
+    F_c (and drift), its port's E_in, E_out, damping, capped, carried, and E_net = W_m + W_s."""
     nan = math.nan
     for n, have, rx in ((payload_size(P[at_s]), have_m, rx_m), (payload_size(P[at_m]), have_s, rx_s)):
         for i in range(n):

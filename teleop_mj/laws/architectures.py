@@ -103,6 +103,14 @@ def constants(side, *, l_m, l_s, alpha, beta, period, tau_max, nominal, gains) -
                 g.K_s, g.D_s, g.K_m, g.D_m, g.B_m, g.k_ff, g.C_2, g.C_3, g.z, g.a_filter, g.b)
 
 
+@jitable
+def unlimited(c):
+    """The half's constants without the torque limit: its step's torque before the clip (TDPA books only the
+    dissipation the motor applies, teleop_mj.laws.passivity.book)."""
+    return Half(c.master, c.l, c.b_q, c.b_dq, c.g_n, math.inf, c.alpha, c.beta, c.T, c.m_tip, c.K_s, c.D_s, c.K_m,
+                c.D_m, c.B_m, c.k_ff, c.C_2, c.C_3, c.z, c.a_filter, c.b)
+
+
 def zero(state):
     """A state type's reset: every field 0 (the other side at rest, nothing received, no drift)."""
     return state(*(0.0,) * len(state._fields))

@@ -13,11 +13,14 @@ with E_pc the energy this port's passivity controller has dissipated so far. Sin
 is never newer than the true one, W_master + W_slave >= 0 implies the two-port (channel + controllers)
 has generated no energy: ``W`` of both halves is what TwoSites logs as E_net.
 
-Timing. A packet sent at step k is put together before the step's torques are computed, so it carries
-E_in up to step k - 1; each side compares it with its own E_out up to step k - 1 too. On a zero-delay
-link both sides thus account the same steps, and a channel that only carries a power pair
-(an effort one way, a flow the other: ``pp``, ``pf``, ``wave``) shows W = 0 exactly: TDPA never acts.
-A deficit found at step k is dissipated in step k (one control period late).
+Timing (the standard observer: Hannaford and Ryu 2002; Ryu, Artigas and Preusche 2010, the delayed
+two-port). A packet sent at step k is put together before the step's torques are computed, so it carries
+E_in up to step k - 1. This side's own output is counted up to and including step k: the current sample's
+F(k) v(k) enters W before the controller chooses its damping, which then dissipates the whole deficit in
+the same step. So an uncapped controller leaves W >= 0 after every step (to rounding) wherever it can act.
+On a zero-delay link the other side's E_in of step k arrives one step later than this side's output of
+step k: at each rise of the output power the controller dissipates that one sample's increment (its W then
+returns to >= 0 with the next packet), so TDPA acts, slightly, even on a wire.
 
 Controllers (only while W < 0, and only the deficit):
 * impedance type (the port's site receives a force): F <- F + a v, a = -W / (T v^2) [N s/m], at most
@@ -33,6 +36,16 @@ remainder grow while the port keeps generating energy faster than the capped con
 it; then W < 0 persists and passivity is not guaranteed. ``capped`` is 1 in each step where the
 controller wanted more than its cap: the loop logs it, the metrics count it and teleop_mj.health warns.
 (With W < 0 and v or F ~ 0 the controller cannot act; that deficit also waits in W.) ``a_max = inf``, ``dv_max = inf`` are uncapped.
+
+The motor's limit (``applied``, ``book``). The damping acts through the half's motor torque, clipped to
+tau_max. What the clip takes away was never dissipated: once the half's torque is known, ``book`` keeps in
+E_pc only the fraction phi of this step's booked dissipation the motor applied, phi = (clip(tau_pc) -
+clip(tau_0)) / (tau_pc - tau_0) with tau_pc, tau_0 the half's torques before the clip with and without the
+damping (exact: the clip is what the motor applies). The rest, (1 - phi) x booked, stays in W: ``carried``, the
+part of the deficit the clip left after this step (the controller asks for it again in the next steps, so a
+saturated motor lets it grow); the loop logs it and teleop_mj.health warns when it grows past one period's
+port energy. For an admittance port phi is read on this step's torque: the
+yield also stays in the command's drift, which later steps' torques see.
 
 Drift compensation (``drift_tau`` > 0, admittance ports whose half keeps a ``drift``: pp, pf). The
 yields c F accumulate into an offset of the slave's command from the master's position. As in the
@@ -61,11 +74,13 @@ TINY = 1e-14  # v^2 [m^2/s^2] or F^2 [N^2] below which the controller cannot dis
 # admittance: 1.0 for an admittance port (the site receives a command), 0.0 for impedance; act: 1.0 when the
 # controller acts (else observer only); a_max [N s/m], dv_max [m/s] (inf: no cap); drift_tau [s] (0: none)
 Port = namedtuple("Port", ("admittance", "T", "a_max", "dv_max", "act", "drift_tau"))
-# E_in, E_out, E_pc [J] summed to the previous step; W [J] the balance after this step's controller; damping:
-# a [N s/m] or c [m/(N s)] applied this step; capped: 1.0 when the cap kept it from the whole deficit;
-# dv_drift [m/s]: this step's drift-compensating velocity
-State = namedtuple("State", ("E_in", "E_out", "E_pc", "W", "damping", "capped", "dv_drift"))
-ZERO = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# E_in [J] summed to the previous step (what the next packet carries); E_out, E_pc [J] to this step; W [J] the
+# balance after this step's controller; damping: a [N s/m] or c [m/(N s)] applied this step; capped: 1.0 when
+# the cap kept it from the whole deficit; dv_drift [m/s]: this step's drift-compensating velocity; booked [J]:
+# this step's dissipation in E_pc; carried [J]: the deficit the motor's clip left in W after this step
+State = namedtuple("State", ("E_in", "E_out", "E_pc", "W", "damping", "capped", "dv_drift", "booked",
+                             "carried"))
+ZERO = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @jitable
@@ -75,8 +90,9 @@ def step(c, s, p_in, p_out, F, v, E_in_there, drift):
     what the half applies now (0 unless the channel is in deficit), ``dv_drift`` the drift correction."""
     T = c.T
     E_pc = s.E_pc
-    W = E_in_there - s.E_out + E_pc  # both energies up to the previous step
-    pc = dv_d = 0.0
+    E_out = s.E_out + p_out * T  # the current sample counted before the controller acts
+    W = E_in_there - E_out + E_pc
+    pc = dv_d = booked = 0.0
     capped = False
     if W < 0.0 and c.act != 0.0:
         x2 = F * F if c.admittance != 0.0 else v * v
@@ -85,15 +101,37 @@ def step(c, s, p_in, p_out, F, v, E_in_there, drift):
             cap = c.dv_max / math.sqrt(x2) if c.admittance != 0.0 else c.a_max
             pc = cap if cap < want else want
             capped = want > cap
-            E_pc += pc * x2 * T
+            booked = pc * x2 * T
+            E_pc += booked
     elif c.drift_tau > 0.0 and c.act != 0.0 and drift != 0.0:
         dv_d = -drift / c.drift_tau
         work = F * dv_d * T  # energy the correction takes from the port's surplus
         if work > W:
             dv_d *= W / work
         E_pc -= F * dv_d * T
-    return State(s.E_in + p_in * T, s.E_out + p_out * T, E_pc, E_in_there - s.E_out + E_pc, pc,
-                 1.0 if capped else 0.0, dv_d)
+    return State(s.E_in + p_in * T, E_out, E_pc, E_in_there - E_out + E_pc, pc, 1.0 if capped else 0.0, dv_d,
+                 booked, 0.0)
+
+
+@jitable
+def applied(tau_0, tau_pc, tau_max):
+    """phi: the fraction of the damping's torque the motor applies, from the half's torques before the clip
+    without (tau_0) and with (tau_pc) the damping; 1 where the damping moves no torque."""
+    d = tau_pc - tau_0
+    if d == 0.0:
+        return 1.0
+    return (min(max(tau_pc, -tau_max), tau_max) - min(max(tau_0, -tau_max), tau_max)) / d
+
+
+@jitable
+def book(s, phi):
+    """The state with only the applied fraction phi of this step's booked dissipation kept in E_pc and W; the
+    rest carried (it stays out of E_pc: W is lower by it)."""
+    if phi >= 1.0 or s.booked == 0.0:
+        return s
+    lost = (1.0 - phi) * s.booked
+    return State(s.E_in, s.E_out, s.E_pc - lost, s.W - lost, s.damping, s.capped, s.dv_drift, s.booked - lost,
+                 lost)
 
 
 @jitable

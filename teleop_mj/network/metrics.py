@@ -34,7 +34,9 @@ def tdpa_caps(result) -> dict:
     """Where TDPA's controllers acted: the fraction of logged control steps a cap bound at each port
     (``capped_m``, ``capped_s``: the controller wanted more than passivity.a_max or coupling.dv_max), and
     the largest energy one control period moved through the ports, E_step_max_J = max over steps of
-    |dE_in| + |dE_out| at both ports: the tolerance of min E_net (a deficit is dissipated one step late).
+    |dE_in| + |dE_out| at both ports (the scale of one step's deficit); ``tdpa_carried_max_m_J`` (_s_J): the
+    largest deficit a port's controller asked of its clipped motor and carried in W, ``tdpa_unapplied_fraction_m``
+    (_s): the fraction of logged steps in which the clip took some of the damping.
     With sim.log_every > 1 both come from the logged rows (a sample of the steps)."""
     s = result.signals
     if not all(f"capped_{x}" in s for x in ("m", "s")):
@@ -44,4 +46,10 @@ def tdpa_caps(result) -> dict:
     flow = sum(np.abs(np.diff(s[name], prepend=0.0)) for name in ("E_in_m", "E_out_m", "E_in_s", "E_out_s"))
     # a decimated log's row spans log_every steps: their mean, never above the largest single step's
     m["E_step_max_J"] = float(flow.max()) / result.scenario.sim.log_every if flow.size else 0.0
+    # the deficit a clipped motor left in W (teleop_mj.laws.passivity.book): its largest, and how often
+    for x in ("m", "s"):
+        c = s.get(f"carried_{x}")
+        if c is not None:
+            m[f"tdpa_carried_max_{x}_J"] = float(c.max()) if on and c.size else None
+            m[f"tdpa_unapplied_fraction_{x}"] = float(np.mean(c > 0)) if on and c.size else None
     return m

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from teleop_mj.laws import passivity as law
-from teleop_mj.laws.passivity import TINY, split
+from teleop_mj.laws.passivity import TINY, applied, book, split
 
 __all__ = ["TDPA", "TINY", "PassivityPort", "split"]
 
@@ -55,7 +55,9 @@ class TDPA:
     F, v)`` and ``step(local, remote, pc)`` applying the damping ``pc``; for drift compensation an
     admittance half also keeps ``drift`` [m, channel units] and takes ``step(local, remote, pc, dv_drift)``.
     The wrapper appends its E_in to the half's payload (name ``E_in_m`` / ``E_in_s``) and logs E_in, E_out,
-    the damping and ``capped`` of its side.
+    the damping, ``capped`` and carried of its side. A half with ``free_torque(local, remote, pc, dv_drift)``
+    (its torque before the clip, no state change; every built-in half) has only the dissipation its motor
+    applies booked (teleop_mj.laws.passivity.book); without it the damping is booked as asked.
     """
 
     def __init__(self, half, *, period: float, act: bool = True, a_max: float | None = None,
@@ -66,7 +68,7 @@ class TDPA:
         self.half, self.side = half, half.side
         x = "_m" if half.side == "master" else "_s"
         self.PAYLOAD = (*half.PAYLOAD, f"E_in{x}")
-        self.LOG = (*getattr(half, "LOG", ()), f"E_in{x}", f"E_out{x}", f"damping{x}", f"capped{x}")
+        self.LOG = (*getattr(half, "LOG", ()), f"E_in{x}", f"E_out{x}", f"damping{x}", f"capped{x}", f"carried{x}")
         a = a_max if a_max is not None else getattr(half, "A_MAX", math.inf)
         dv = dv_max if dv_max is not None else getattr(half, "DV_MAX", math.inf)
         self.drift_comp = drift_tau > 0.0 and half.PORT_KIND == "admittance"
@@ -98,16 +100,17 @@ class TDPA:
     def step(self, local, remote: tuple | None) -> float:
         inner, E_there = (None, 0.0) if remote is None else (remote[:-1], remote[-1])
         p_in, p_out, F, v = self.half.port(local, inner)
-        if self.drift_comp:
-            pc = self.port.step(p_in, p_out, F, v, E_there, self.half.drift)
-            tau = self.half.step(local, inner, pc, self.port.state.dv_drift)
-        else:
-            pc = self.port.step(p_in, p_out, F, v, E_there)
-            tau = self.half.step(local, inner, pc)
+        pc = self.port.step(p_in, p_out, F, v, E_there, self.half.drift if self.drift_comp else 0.0)
+        ps = self.port.state
+        if ps.booked > 0.0 and hasattr(self.half, "free_torque"):  # the motor's clip: book what it applies
+            tau_0 = self.half.free_torque(local, inner, 0.0, ps.dv_drift)
+            self.port.state = book(ps, applied(tau_0, self.half.free_torque(local, inner, pc, ps.dv_drift),
+                                               self.half.tau_max))
+        tau = self.half.step(local, inner, pc, ps.dv_drift) if self.drift_comp else self.half.step(local, inner, pc)
         self.saturated = self.half.saturated
         return tau
 
     def log_values(self) -> tuple:
         inner = tuple(self.half.log_values()) if hasattr(self.half, "log_values") else ()
         p = self.port.state
-        return (*inner, p.E_in, p.E_out, p.damping, p.capped)
+        return (*inner, p.E_in, p.E_out, p.damping, p.capped, p.carried)
