@@ -107,6 +107,15 @@ def test_margin_end_to_end_writes_table_json_and_figure(tmp_path, capsys):
     assert (out / "margin.png").stat().st_size > 1000
     md = (out / "margin.md").read_text()
     assert "| baseline |" in md and "n/a" in md
+    # both margins, each its own bisection over the same probes, and the task margin at thresholds +- 20 %
+    st = pp["stability"]
+    stable = {p["one_way_steps"]: p["stable"] for p in pp["probes"]}
+    if st["rtt_first_fail_s"] is None:
+        assert all(stable.values())
+    else:
+        assert stable[st["one_way_steps"]] and not stable[st["one_way_steps"] + 1]
+    assert set(pp["task_sensitivity"]) == {"-0.2", "+0.2"}
+    assert "stability margin / task margin" in md and "tightened" in md and "Round-trip" in md
 
 
 @pytest.mark.parametrize("argv, text", [
@@ -129,3 +138,89 @@ def test_an_existing_output_folder_is_never_overwritten(tmp_path, capsys):
     code = main(["margin", "--controllers", "baseline", "--tdpa", "off", "--compute-delay", "0",
                  "--max-rtt", "0.0002", "--duration", "0.5", "--out", str(out)])
     assert code == 2 and (out / "keep.txt").read_text() == "mine"
+
+
+# ---------------------------------------------------------------- the stability criteria (issue 22, item 4)
+class Probe:
+    """What stability reads of a Result: 10 s at 1 kHz, a body lifted from 2 s to 8 s, quiet torques."""
+
+    def __init__(self, status="ok"):
+        import numpy as np
+        from types import SimpleNamespace
+
+        self.status, self.message, self.mujoco_warnings = status, "", {}
+        self.sample_dt = 1e-3
+        t = self.t = np.arange(10000) * 1e-3
+        z = np.zeros_like(t)
+        s_m = 0.01 * np.minimum(t, 5.0)
+        f_h = np.full_like(t, -20.0)  # the hand pushes down while the master moves up: it puts energy in
+        self.signals = {"t": t, "tau_m_applied": 100 + z, "tau_s_applied": 200 + z, "saturated": z.copy(),
+                        "s_e": np.where((t > 2) & (t < 8), 0.1, 0.0), "s_m_tip": s_m, "f_h": f_h,
+                        "E_2port": z.copy()}
+        self.scenario = SimpleNamespace(teleop=SimpleNamespace(tau_max=500.0))
+
+    def __getitem__(self, k):
+        return self.signals[k]
+
+    def oscillate(self, amp):
+        import numpy as np
+
+        self.signals["tau_s_applied"] = 200 + amp * np.sin(2 * np.pi * 50 * self.t)
+        return self
+
+
+def test_a_quiet_probe_is_stable():
+    ok, why, seen = margin.stability(Probe())
+    assert ok and "stable" in why and seen["E_hand_J"] == pytest.approx(20 * 0.05, rel=1e-9)
+
+
+def test_a_growing_oscillation_is_a_limit_cycle_and_a_decaying_one_is_not():
+    import numpy as np
+
+    p = Probe()
+    grow = 10 + 50 * (p.t - 5) / 5  # 10 -> 60 N m over the second half
+    ok, why, seen = margin.stability(p.oscillate(np.where(p.t > 5, grow, 10)))
+    assert not ok and why.startswith("growing limit cycle") and seen["osc_rms_late_Nm"] > seen["osc_rms_early_Nm"]
+    ok, _, _ = margin.stability(Probe().oscillate(np.where(p.t > 5, 70 - grow, 60)))  # large but dying out
+    assert ok
+    ok, _, _ = margin.stability(Probe().oscillate(np.where(p.t > 5, grow / 10, 1)))  # growing, below the floor
+    assert ok
+
+
+def test_an_oscillation_at_a_touch_down_is_left_out():
+    import numpy as np
+
+    p = Probe()
+    ok, _, _ = margin.stability(p.oscillate(np.where(np.abs(p.t - 8) < 0.4, 200.0, 0.0)))
+    assert ok
+    ok, why, _ = margin.stability(Probe().oscillate(np.where(np.abs(p.t - 9) < 0.4, 200.0, 0.0)))
+    assert not ok and "limit cycle" in why
+
+
+def test_a_cycle_held_at_the_torque_limit_is_unstable():
+    p = Probe()
+    p.signals["saturated"][p.t > 6] = (p.t[p.t > 6] * 1000 % 10 < 1)  # 10 % of the late steps
+    ok, why, _ = margin.stability(p)
+    assert not ok and "torque limit" in why
+
+
+@pytest.mark.parametrize("E_min, stable", [(-0.05, True), (-0.2, False)])
+def test_energy_generated_is_judged_against_the_hands_input(E_min, stable):
+    p = Probe()
+    p.signals["E_2port"][5000:] = E_min  # the hand put 1 J in
+    ok, why, _ = margin.stability(p)
+    assert ok is stable and (stable or "energy generated" in why)
+
+
+def test_a_diverged_probe_is_unstable():
+    ok, why, _ = margin.stability(Probe(status="diverged"))
+    assert not ok and why.startswith("divergence")
+
+
+def test_the_sensitivity_scales_the_thresholds_both_ways():
+    c = margin.Criteria()
+    loose, tight = margin.scaled(c, 0.2), margin.scaled(c, -0.2)
+    assert loose.e_P_tip_max == pytest.approx(0.012) and loose.lift_min == pytest.approx(0.04)
+    assert tight.e_F_max == pytest.approx(4.0) and tight.lift_min == pytest.approx(0.06)
+    seen = {"lifts": 1, "s_e_max_m": 0.15, "e_P_tip_rms_lifted": 0.011, "e_F_rms_lifted": 1.0, "saturated_late": 0.0}
+    assert not margin.judge(seen, c)[0] and margin.judge(seen, loose)[0]

@@ -1,8 +1,12 @@
-"""`teleop-mj margin`: the delay margin of each controller, by bisection on the round-trip delay.
+"""`teleop-mj margin`: two delay margins of each controller, by bisection on the round-trip delay: the
+stability margin (the largest round trip below which the loop is stable: no divergence, no growing limit
+cycle, no energy generated) and the task margin (below which it still does the task within the thresholds).
 
     teleop-mj margin [--controllers A,B,...] [--tdpa off,on] [--compute-delay 0,1] [--scenario NAME|FILE]
                      [--set KEY=VALUE]... [--duration S] [--max-rtt S] [--lift-min M] [--e-p-tip-max M]
-                     [--e-f-max N] [--workers N] [--seed N] [--out DIR] [--quiet]
+                     [--e-f-max N] [--sensitivity F] [--workers N] [--seed N] [--out DIR] [--quiet]
+
+Delays are round trips (RTT = 2 x the one-way delay, the same both ways).
 
 writes margin.json, margin.md (the table) and margin.png into a fresh DIR (never an existing
 non-empty one). For each controller, TDPA (passivity.tdpa) off and on where the controller takes it
@@ -11,14 +15,29 @@ RTT = 2 m T (channel.delay = channel.delay_back = m T, T the control period) at 
 passes ``verdict``. The channel rounds a delay up to whole control steps, so the bisection runs on
 the integer m in [0, max_rtt / (2 T)] and is exact to one step of the one-way delay (2 T of RTT).
 
-A probe passes (``verdict``, the task criteria ``Criteria``, all stated in margin.json):
+A probe is stable (``stability``, the constants below, stated in margin.json) unless
+
+* **divergence**: its status is not ok (the run diverged or failed) or MuJoCo warned;
+* **a growing limit cycle**: osc(t) = max over both motors of |tau - (tau averaged over OSC_WINDOW = 20 ms)|,
+  the torques' oscillation above the task's slow motion, is taken over the probe's second half without
+  +-EVENT_GUARD = 0.5 s around every lift-off and touch-down (the contact transients); split in two halves
+  of equal length, the later half's RMS exceeds OSC_FLOOR = 2 % of tau_max and the earlier half's RMS (the
+  oscillation grows), or more than SATURATED_MAX (5 %) of those steps have a torque at tau_max (a cycle held
+  at the limit);
+* **energy generated**: the scaled two-port at the physical ports (E_2port, teleop_mj.metrics) returned
+  more than ENERGY_FRACTION = 10 % of the energy the hand put in: min E_2port < -0.1 E_h, E_h the integral of
+  max(P_h, 0) (on a wire the paper's method shows 0.04 %, the sampling's residue).
+
+A probe passes the task (``verdict``, the task criteria ``Criteria``, all stated in margin.json):
 
 1. status ok (no divergence, no lost contact) and no MuJoCo warning;
 2. the body lifts: ``lifts`` >= 1 and s_e_max >= lift_min;
 3. RMS e_P_tip <= e_P_tip_max and RMS e_F <= e_F_max in the lifted window (teleop_mj.metrics);
 4. no saturation warning (teleop_mj.health: at most SATURATED_MAX of the steps after 0.1 s at tau_max).
 
-Bisection assumes one boundary: pass below, fail above. Where passing is not monotone in the delay
+Each margin is its own bisection over the same probes (a probe runs once; both verdicts are judged on it).
+``--sensitivity F`` (default 0.2) adds the task margin at thresholds loosened and tightened by F (e_P_tip_max
+and e_F_max times 1 +- F, lift_min times 1 -+ F). Bisection assumes one boundary: pass below, fail above. Where passing is not monotone in the delay
 (a limit cycle that lets the body lift again at larger delays) it finds *a* boundary with a passing
 m below it and a failing m + 1 above, not necessarily the first: every probe is kept in margin.json.
 """
@@ -39,6 +58,13 @@ import numpy as np
 from teleop_mj.usage import EXIT_OK
 
 DURATION = 4.0  # s: covers the lift-off at ~1.7 s and ~2 s lifted (the path turns at t_turn = 5 s)
+# the stability criteria (module docstring)
+OSC_WINDOW = 0.02  # s: the moving average the torques' oscillation is taken against
+OSC_FLOOR = 0.02  # of tau_max: an oscillation below this is no limit cycle (on a wire: ~0.1 %)
+EVENT_GUARD = 0.5  # s: left out around every lift-off and touch-down
+ENERGY_FRACTION = 0.1  # of the hand's input energy: the two-port may return at most this much
+SENSITIVITY = 0.2  # the task thresholds' relative change for the sensitivity margins
+SATURATED_MAX_CYCLE = 0.05  # of the late steps at tau_max: a cycle held at the limit (health.SATURATED_MAX)
 MAX_RTT = 1.0  # s: the largest round trip searched
 
 
@@ -114,22 +140,88 @@ def verdict(result, criteria: Criteria) -> tuple[bool, str, dict]:
     seen = {"status": result.status, "s_e_max_m": m["s_e_max_m"], "lifts": m["lifts"],
             "e_P_tip_rms_lifted": m["e_P_tip_rms_lifted"], "e_F_rms_lifted": m["e_F_rms_lifted"],
             "saturated_late": health.saturated_fraction_late(result), "E_net_min_J": m.get("E_net_min_J")}
-    if result.status != "ok":
-        return False, f"{result.status}: {result.message}", seen
-    if result.mujoco_warnings:
-        return False, f"MuJoCo warned: {result.mujoco_warnings}", seen
-    if not m["lifts"] or not m["s_e_max_m"] >= criteria.lift_min:
-        return False, f"no lift: s_e_max {m['s_e_max_m']:.4g} m (needs >= {criteria.lift_min:g} m)", seen
+    ok, why = judge({**seen, "mujoco_warnings": result.mujoco_warnings}, criteria, result.status, result.message)
+    return ok, why, seen
+
+
+def oscillation(result) -> tuple[np.ndarray, np.ndarray]:
+    """(osc, keep): osc(t) the larger motor's |tau - its OSC_WINDOW moving average| [N m] (0 where the window
+    does not fit), keep the samples the limit-cycle test reads (second half, away from lift-offs and
+    touch-downs)."""
+    from teleop_mj import metrics
+
+    t = result.t
+    n = max(1, int(round(OSC_WINDOW / result.sample_dt)))
+    osc = np.zeros_like(t)
+    if t.size > n:
+        k, lo = np.ones(n) / n, n // 2
+        for name in ("tau_m_applied", "tau_s_applied"):
+            x = result[name]
+            r = np.zeros_like(x)
+            r[lo:lo + x.size - n + 1] = x[lo:lo + x.size - n + 1] - np.convolve(x, k, mode="valid")
+            osc = np.maximum(osc, np.abs(r))
+    keep = t >= (t[-1] / 2 if t.size else 0.0)
+    if t.size > n:
+        keep[:n // 2] = keep[t.size - n + 1 + n // 2:] = False
+    for lift_off, touch_down in metrics.lifts(t, result["s_e"]):
+        for ev in (lift_off, touch_down):
+            if ev is not None:
+                keep &= np.abs(t - ev) >= EVENT_GUARD
+    return osc, keep
+
+
+def stability(result) -> tuple[bool, str, dict]:
+    """(stable, why, what it was judged on) of one probe run: divergence, a growing limit cycle, energy generated
+    (the module docstring's criteria, in that order)."""
+    osc, keep = oscillation(result)
+    x, sat = osc[keep], result["saturated"][keep]
+    half = x.size // 2
+    rms = [float(np.sqrt(np.mean(v * v))) if v.size else 0.0 for v in (x[:half], x[half:])]
+    tau_max = result.scenario.teleop.tau_max
+    E = result["E_2port"]
+    P_h = -result["f_h"][:-1] * np.diff(result["s_m_tip"])
+    E_h = float(np.sum(np.maximum(P_h, 0.0)))
+    seen = {"osc_rms_early_Nm": rms[0], "osc_rms_late_Nm": rms[1],
+            "saturated_cycle": float(np.mean(sat)) if sat.size else 0.0,
+            "E_2port_min_J": float(E.min()) if E.size else 0.0, "E_hand_J": E_h}
+    if result.status != "ok" or result.mujoco_warnings:
+        return False, f"divergence: {result.status} {result.message} {result.mujoco_warnings or ''}".strip(), seen
+    if rms[1] > OSC_FLOOR * tau_max and rms[1] > rms[0]:
+        return False, (f"growing limit cycle: torque oscillation RMS {rms[0]:.3g} -> {rms[1]:.3g} N m"
+                       f" (floor {OSC_FLOOR * tau_max:g} N m)"), seen
+    if seen["saturated_cycle"] > SATURATED_MAX_CYCLE:
+        return False, f"limit cycle at the torque limit: saturated {seen['saturated_cycle']:.1%} of the late steps", seen
+    if seen["E_2port_min_J"] < -ENERGY_FRACTION * E_h:
+        return False, (f"energy generated: min E_2port {seen['E_2port_min_J']:.3g} J, more than"
+                       f" {ENERGY_FRACTION:.0%} of the hand's {E_h:.3g} J"), seen
+    return True, f"stable: oscillation {rms[1]:.3g} N m, min E_2port {seen['E_2port_min_J']:.3g} J", seen
+
+
+def judge(seen: dict, criteria: Criteria, status: str = "ok", message: str = "") -> tuple[bool, str]:
+    """The task verdict from a probe's metrics ``seen`` (verdict's, below) at ``criteria``."""
+    from teleop_mj import health
+
+    if status != "ok":
+        return False, f"{status}: {message}"
+    if seen.get("mujoco_warnings"):
+        return False, f"MuJoCo warned: {seen['mujoco_warnings']}"
+    if not seen["lifts"] or not seen["s_e_max_m"] >= criteria.lift_min:
+        return False, f"no lift: s_e_max {seen['s_e_max_m']:.4g} m (needs >= {criteria.lift_min:g} m)"
     sat = seen["saturated_late"]
     if sat is not None and sat > health.SATURATED_MAX:
-        return False, f"saturated {sat:.2%} of the steps (more than {health.SATURATED_MAX:.0%})", seen
+        return False, f"saturated {sat:.2%} of the steps (more than {health.SATURATED_MAX:.0%})"
     for key, limit, unit in (("e_P_tip_rms_lifted", criteria.e_P_tip_max, "m"),
                              ("e_F_rms_lifted", criteria.e_F_max, "N")):
-        v = m[key]
+        v = seen[key]
         if v is None or not v <= limit:
-            return False, f"{key} = {v if v is None else f'{v:.4g}'} {unit} (needs <= {limit:g} {unit})", seen
-    return True, (f"lifts {m['s_e_max_m']:.3g} m, RMS e_P_tip {m['e_P_tip_rms_lifted']:.3g} m,"
-                  f" RMS e_F {m['e_F_rms_lifted']:.3g} N"), seen
+            return False, f"{key} = {v if v is None else f'{v:.4g}'} {unit} (needs <= {limit:g} {unit})"
+    return True, (f"lifts {seen['s_e_max_m']:.3g} m, RMS e_P_tip {seen['e_P_tip_rms_lifted']:.3g} m,"
+                  f" RMS e_F {seen['e_F_rms_lifted']:.3g} N")
+
+
+def scaled(criteria: Criteria, f: float) -> Criteria:
+    """The thresholds loosened (f > 0) or tightened (f < 0) by the fraction |f|."""
+    return Criteria(criteria.lift_min * (1 - f), criteria.e_P_tip_max * (1 + f), criteria.e_F_max * (1 + f))
 
 
 def margin_row(job) -> dict:
@@ -137,29 +229,52 @@ def margin_row(job) -> dict:
     from teleop_mj.engine import simulate
     from teleop_mj.errors import check_stop
 
-    sc, name, tdpa, cd, crit, duration, max_steps, seed = job
+    sc, name, tdpa, cd, crit, duration, max_steps, seed, *extra = job
+    # extra: (two_margins, sensitivity): also the stability margin and the task margin at thresholds +- sensitivity
+    two, sens = (extra[0] if extra else (False, 0.0))
     crit = Criteria(**crit)
     T = sc.sim.dt * sc.sim.steps_per_control
     row = {"controller": name, "tdpa": tdpa, "compute_delay": cd}
     t0 = time.perf_counter()
-    probes: list[dict] = []
+    probes: dict[int, dict] = {}  # one run per one-way delay, judged by every criterion
 
-    def passes(m: int) -> bool:
-        r = simulate(probe_scenario(sc, m, tdpa=tdpa, compute_delay=cd, duration=duration), name, seed=seed)
-        check_stop()
-        ok, why, seen = verdict(r, crit)
-        probes.append({"one_way_steps": m, "rtt_s": 2 * m * T, "passed": ok, "why": why, "engine": r.engine["name"],
-                       **seen})
-        return ok
+    def run(m: int) -> dict:
+        if m not in probes:
+            r = simulate(probe_scenario(sc, m, tdpa=tdpa, compute_delay=cd, duration=duration), name, seed=seed)
+            check_stop()
+            ok, why, seen = verdict(r, crit)
+            p = {"one_way_steps": m, "rtt_s": 2 * m * T, "passed": ok, "why": why, "engine": r.engine["name"],
+                 "status": r.status, "message": r.message, "mujoco_warnings": r.mujoco_warnings, **seen}
+            if two:
+                p["stable"], p["why_unstable"], st = stability(r)
+                p.update(st)
+            probes[m] = p
+        return probes[m]
 
-    found = largest_passing(passes, max_steps)
-    lo, hi = found["largest"], found["smallest_failing"]
-    seen = found.get("largest_seen")
-    row.update({"one_way_steps": lo, "rtt_margin_s": None if lo is None else 2 * lo * T,
+    def search(key: str, passes) -> dict:
+        found = largest_passing(lambda m: passes(run(m)), max_steps)
+        lo, hi, seen = found["largest"], found["smallest_failing"], found.get("largest_seen")
+        return {"one_way_steps": lo, "rtt_margin_s": None if lo is None else 2 * lo * T,
                 "monotone": found["monotone"], "rtt_largest_passing_s": None if seen is None else 2 * seen * T,
                 "rtt_first_fail_s": None if hi is None else 2 * hi * T,
-                "why_failed": next((p["why"] for p in probes if p["one_way_steps"] == hi), ""),
-                "zero_delay": probes[0], "probes": probes, "wall_s": time.perf_counter() - t0})
+                "why_failed": "" if hi is None else passes(run(hi), why=True)}
+
+    def task(c: Criteria):
+        def passes(p, why=False):
+            ok, text = judge(p, c, p["status"], p["message"])
+            return text if why else ok
+        return passes
+
+    def stable(p, why=False):
+        return p["why_unstable"] if why else p["stable"]
+
+    row.update(search("task", task(crit)))
+    if two:
+        row["stability"] = search("stability", stable)
+        if sens > 0:
+            row["task_sensitivity"] = {f"{f:+g}": search("task", task(scaled(crit, f))) for f in (-sens, sens)}
+    row.update({"zero_delay": probes[0], "probes": [probes[m] for m in sorted(probes)],
+                "wall_s": time.perf_counter() - t0})
     return row
 
 
@@ -174,6 +289,8 @@ def add_parser(subparsers):
     p.add_argument("--tdpa", default="off,on", metavar="off,on", help="passivity.tdpa values (default off,on)")
     p.add_argument("--compute-delay", default="0,1", metavar="D1,D2,...",
                    help="sim.compute_delay values [control steps] (default 0,1)")
+    p.add_argument("--sensitivity", type=float, default=SENSITIVITY, metavar="F",
+                   help=f"also the task margin at thresholds loosened and tightened by F (default {SENSITIVITY:g}; 0: none)")
     probe_options(p)
     return p
 
@@ -241,6 +358,9 @@ def _jobs(args):
     tdpas = choices("--tdpa", args.tdpa, _tdpa, "off and/or on")
     delays = choices("--compute-delay", args.compute_delay, _steps, "whole numbers of control steps >= 0")
     check_numbers(args)
+    sens = getattr(args, "sensitivity", 0.0)
+    if not (0 <= sens < 1):
+        raise ValueError(f"--sensitivity {sens!r}: must be a fraction in [0, 1)")
     T = sc.sim.dt * sc.sim.steps_per_control
     max_steps = int(math.floor(args.max_rtt / (2 * T) + 1e-9))
     crit = asdict(Criteria(args.lift_min, args.e_p_tip_max, args.e_f_max))
@@ -257,7 +377,7 @@ def _jobs(args):
                     na.append({"controller": name, "tdpa": tdpa, "compute_delay": cd, "one_way_steps": None,
                                "rtt_margin_s": None, "rtt_first_fail_s": None, "na": str(exc)})
                     continue
-                jobs.append((sc, name, tdpa, cd, crit, args.duration, max_steps, args.seed))
+                jobs.append((sc, name, tdpa, cd, crit, args.duration, max_steps, args.seed, (True, sens)))
     return sc, jobs, na, crit, max_steps
 
 
@@ -281,13 +401,18 @@ def run(args, argv) -> int:
     t0 = time.perf_counter()
     rows = run_jobs(margin_row, jobs, args.workers, None if args.quiet else lambda row: (
         f"{row['controller']} tdpa={'on' if row['tdpa'] else 'off'} compute_delay={row['compute_delay']}:"
-        f" RTT margin {ms(row['rtt_margin_s'])} ({len(row['probes'])} probes, {row['wall_s']:.0f} s)"))
+        f" RTT margins: stability {cell(row['stability'])}, task {cell(row)} ({len(row['probes'])} probes,"
+        f" {row['wall_s']:.0f} s)"))
     order = {(j[1], j[2], j[3]): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["controller"], r["tdpa"], r["compute_delay"])])
     T = sc.sim.dt * sc.sim.steps_per_control
     doc = {"command": runner.command_line(argv), "scenario": sc.to_dict(), "seed": args.seed, "control_dt_s": T,
            "duration_s": args.duration, "max_rtt_s": 2 * max_steps * T, "criteria": crit,
-           "criteria_text": __doc__.split("A probe passes")[1].split("Bisection assumes")[0].strip(),
+           "criteria_text": __doc__.split("A probe passes the task")[1].split("Each margin is")[0].strip(),
+           "stability_text": __doc__.split("A probe is stable")[1].split("A probe passes the task")[0].strip(),
+           "stability": {"osc_window_s": OSC_WINDOW, "osc_floor_of_tau_max": OSC_FLOOR, "event_guard_s": EVENT_GUARD,
+                         "saturated_max": SATURATED_MAX_CYCLE, "energy_fraction": ENERGY_FRACTION},
+           "sensitivity": getattr(args, "sensitivity", 0.0),
            "versions": runner.versions(), "wall_s": time.perf_counter() - t0, "rows": rows + na}
     with Staging(out, force=False) as tmp:
         write_json(tmp / "margin.json", doc)
@@ -339,20 +464,40 @@ def cell(row: dict) -> str:
 
 
 def table(doc: dict) -> str:
-    """Markdown: one line per controller, the RTT margin per (TDPA, compute_delay), what failed first."""
+    """Markdown: one line per controller, per (TDPA, compute_delay) the stability and the task RTT margins; the
+    task margin at the thresholds +- the sensitivity; what failed first."""
     keys = sorted({(r["tdpa"], r["compute_delay"]) for r in doc["rows"]})
+    two = any("stability" in r for r in doc["rows"])
     head = [f"TDPA {'on' if t else 'off'}, compute_delay {d}" for t, d in keys]
-    lines = [f"| controller | {' | '.join(head)} |", "|---|" + "---|" * len(keys)]
+    lines = ["Round-trip delays (RTT = 2 x one way)." + (" Each cell: stability margin / task margin." if two else ""),
+             "", f"| controller | {' | '.join(head)} |", "|---|" + "---|" * len(keys)]
     by = {(r["controller"], r["tdpa"], r["compute_delay"]): r for r in doc["rows"]}
     names = list(dict.fromkeys(r["controller"] for r in doc["rows"]))
+
+    def both(r):
+        return cell(r) if "stability" not in r else f"{cell(r['stability'])} / {cell(r)}"
+
     for n in names:
-        lines.append(f"| {n} | " + " | ".join(cell(by[(n, *k)]) if (n, *k) in by else "-" for k in keys) + " |")
+        lines.append(f"| {n} | " + " | ".join(both(by[(n, *k)]) if (n, *k) in by else "-" for k in keys) + " |")
+    sens = [r for r in doc["rows"] if r.get("task_sensitivity")]
+    if sens:
+        f = doc.get("sensitivity", SENSITIVITY)
+        lines += ["", f"Task margin at the thresholds tightened / as given / loosened by {f:.0%} (e_P_tip_max, e_F_max"
+                  f" x (1 -+ {f:g}), lift_min x (1 +- {f:g})):", "",
+                  "| controller | TDPA | compute_delay | tightened | as given | loosened |", "|---|---|---|---|---|---|"]
+        for r in sens:
+            ts = r["task_sensitivity"]
+            lines.append(f"| {r['controller']} | {'on' if r['tdpa'] else 'off'} | {r['compute_delay']} |"
+                         f" {cell(ts[f'{-f:+g}'])} | {cell(r)} | {cell(ts[f'{f:+g}'])} |")
     lines += ["", "First failing round trip and why:", ""]
     for r in doc["rows"]:
-        if "na" in r or r["rtt_first_fail_s"] is None:
+        if "na" in r:
             continue
-        lines.append(f"- {r['controller']}, TDPA {'on' if r['tdpa'] else 'off'}, compute_delay {r['compute_delay']}:"
-                     f" {ms(r['rtt_first_fail_s'])}: {r['why_failed'][:160]}")
+        for label, x in (("stability", r.get("stability")), ("task", r)):
+            if x is None or x["rtt_first_fail_s"] is None:
+                continue
+            lines.append(f"- {r['controller']}, TDPA {'on' if r['tdpa'] else 'off'}, compute_delay {r['compute_delay']},"
+                         f" {label}: {ms(x['rtt_first_fail_s'])}: {x['why_failed'][:160]}")
     return "\n".join(lines)
 
 
@@ -372,19 +517,24 @@ def draw(doc: dict, path: Path) -> None:
     width = 0.8 / max(1, len(keys))
     floor = doc["control_dt_s"] * 1e3  # ms: bars of margin 0 drawn at one control period, marked
     for i, k in enumerate(keys):
-        xs, hs = [], []
+        xs, hs, ss = [], [], []
         for j, n in enumerate(names):
             r = by.get((n, *k))
             if r is None or "na" in r:
                 continue
             xs.append(j + (i - (len(keys) - 1) / 2) * width)
             hs.append(max(floor, (r["rtt_margin_s"] or 0.0) * 1e3))
-        ax.bar(xs, hs, width, label=f"TDPA {'on' if k[0] else 'off'}, compute_delay {k[1]}")
+            if "stability" in r:
+                ss.append((xs[-1], max(floor, (r["stability"]["rtt_margin_s"] or 0.0) * 1e3)))
+        bars = ax.bar(xs, hs, width, label=f"TDPA {'on' if k[0] else 'off'}, compute_delay {k[1]}: task margin")
+        if ss:
+            ax.plot(*zip(*ss), "v", ms=9, color=bars.patches[0].get_facecolor(), mec="k",
+                    label=f"TDPA {'on' if k[0] else 'off'}, compute_delay {k[1]}: stability margin")
     ax.axhline(doc["max_rtt_s"] * 1e3, color="k", ls="--", lw=1, label="largest RTT searched")
     ax.set_yscale("log")
     ax.set_xticks(range(len(names)), names)
     ax.set_ylabel("round-trip delay margin [ms] (bottom: none)")
-    ax.set_title("Delay margin: the largest RTT at which the body still lifts within the error limits")
+    ax.set_title("Delay margins (round trip): bars the task margin, triangles the stability margin")
     ax.grid(True, axis="y", which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.savefig(path)
