@@ -1,10 +1,10 @@
-"""The delay study: every architecture, with and without TDPA, over round-trip delays, jitter, loss and rate.
+"""The delay study: every architecture, with and without TDPA, over one-way delays, jitter, loss and rate.
 
     python scripts/delay_study.py [--workers 2] [--duration 10] [--out docs]   # 233 runs, compiled engine
     python scripts/delay_study.py --replot docs/delay_study.json              # redraw from the JSON
 
 Runs the `lift` scenario (10 s) for each controller (the two directions' delays equal, one way = half the
-round trip):
+round trip; the constants below are round trips, every label and table one way):
 * the sweep: the paper's methods at round trips PAPER_RTS_MS (0.2 ms: one control step each way), the
   classic architectures at CLASSIC_RTS_MS, with and without TDPA;
 * the paper's methods at COMPUTE_RTS_MS with sim.compute_delay = 1;
@@ -18,9 +18,10 @@ tables alone).
 Per run: status, every hop (lifts, max s_e), RMS and max e_P and RMS e_F in the lifted window (the steady
 one if the body never lifted), peak |f_h|, the final drift |s_m - alpha s_s|, the fraction of steps with an
 applied torque at the limit, the oscillation of tau_s after 1 s (FFT peak above OSC_F_MIN and the swing
-(max - min) / 2), min E_net, E_step_max_J (one control period's largest port energy) and TDPA's bound:
-"held" (min E_net >= -E_step_max_J), "warned" (below, with the passivity warning) or "BROKEN" (below and
-silent: the study exits 1). Stochastic cases report mean [min, max] over the seeds.
+(max - min) / 2), the delayed errors e_P_D, e_F_D and the floor |ds_m/dt| T_fwd, min E_2port, min E_net,
+E_step_max_J (one control period's largest port energy), the largest deficit carried past a clipped motor and
+TDPA's bound: "held" (min(E_net + carried) >= -1e-9 J), "warned" (below, with the passivity warning) or
+"BROKEN" (below and silent: the study exits 1). Stochastic cases report mean [min, max] over the seeds.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ CLASSIC = ("pp", "pf", "4ch", "wave")
 PAPER_RTS_MS = (0, 0.2, 2, 10, 20, 50, 100, 200, 500, 1000)
 CLASSIC_RTS_MS = (0, 2, 10, 20, 50, 100, 200, 500, 1000)
 LOSSY = {"channel.delay": 0.01, "channel.jitter": 0.01, "channel.loss": 0.1}
-LOSSY_LABEL = "20 ms + jitter 10 ms + 10 % loss"
+LOSSY_LABEL = "10 ms + jitter 10 ms + 10 % loss"  # one way
 SEEDS = (0, 1, 2, 3, 4)
 LOSSY_PAPER = PAPER
 COMPUTE_RTS_MS = (0, 0.2, 2, 10, 20, 100)  # the paper's methods with sim.compute_delay = 1 (one sample
@@ -50,6 +51,18 @@ RATE_RTS_MS = (0,)
 OSC_F_MIN = 1.0  # Hz: below it, tau_s follows the lift itself (the load, the operator's path)
 TABLES_BEGIN, TABLES_END = "<!-- delay_study tables: begin -->", "<!-- delay_study tables: end -->"
 PASSIVITY_WARNING = "passivity was not guaranteed"
+
+
+def case_label(group: str, rt_ms: float, rate_hz: float | None = None) -> str:
+    """A case's label from its group and round trip [ms]: the one-way delay (half of it)."""
+    ow = f"{rt_ms / 2:g} ms"
+    if group == "lossy":
+        return LOSSY_LABEL
+    if group == "compute":
+        return f"{ow}, compute_delay 1"
+    if group == "rate":
+        return f"{ow} at {rate_hz:g} Hz"
+    return ow + (" (1 step)" if rt_ms == 0.2 else "")
 
 
 def cases(duration: float) -> list[dict]:
@@ -63,7 +76,7 @@ def cases(duration: float) -> list[dict]:
 
     for rt in sorted(set(PAPER_RTS_MS) | set(CLASSIC_RTS_MS)):
         delay = {"channel.delay": rt / 2000.0}
-        label = f"{rt:g} ms" + (" (1 step each way)" if rt == 0.2 else "")
+        label = case_label("sweep", rt)
         if rt in PAPER_RTS_MS:
             for c in PAPER:
                 add("sweep", label, c, delay, rt=rt)
@@ -73,7 +86,7 @@ def cases(duration: float) -> list[dict]:
                     add("sweep", label, c, delay | {"passivity.tdpa": tdpa}, rt=rt)
     for rt in COMPUTE_RTS_MS:
         for c in PAPER:
-            add("compute", f"{rt:g} ms, compute_delay 1", c, {"channel.delay": rt / 2000.0, "sim.compute_delay": 1},
+            add("compute", case_label("compute", rt), c, {"channel.delay": rt / 2000.0, "sim.compute_delay": 1},
                 rt=rt)
     for seed in SEEDS:
         for c in LOSSY_PAPER + CLASSIC:
@@ -83,7 +96,7 @@ def cases(duration: float) -> list[dict]:
         for rt in RATE_RTS_MS:
             for c in CLASSIC:
                 for tdpa in (False, True):
-                    add("rate", f"{rt:g} ms at {rate:g} Hz", c, {"channel.delay": rt / 2000.0,
+                    add("rate", case_label("rate", rt, rate), c, {"channel.delay": rt / 2000.0,
                                                                 "channel.rate_hz": rate, "passivity.tdpa": tdpa},
                         rt=rt, rate=rate)
     return out
@@ -109,11 +122,15 @@ def oscillation(t, x, t_from: float = 1.0, f_min: float = OSC_F_MIN) -> dict:
     return {"f_Hz": float(f[k]), "amp": float(spec[k]), "swing": float((y.max() - y.min()) / 2.0)}
 
 
-def bound(tdpa: bool, e_min, e_step, warned: bool) -> str | None:
-    """TDPA's promise for one run: held (min E_net >= -E_step_max_J), warned, or BROKEN (below and silent)."""
-    if not tdpa or e_min is None:
+BOUND_J = 1e-9  # J: the standard observer's rounding
+
+
+def bound(tdpa: bool, e_own, warned: bool) -> str | None:
+    """TDPA's promise for one run: held (min(E_net + carried) >= -BOUND_J: no deficit but what the motors'
+    clip left, which is warned apart), warned, or BROKEN (below and silent)."""
+    if not tdpa or e_own is None:
         return None
-    if e_min >= -(e_step or 0.0):
+    if e_own >= -BOUND_J:
         return "held"
     return "warned" if warned else "BROKEN"
 
@@ -137,6 +154,11 @@ def run_case(case: dict) -> dict:
     osc = oscillation(r.t, r["tau_s"])
     tdpa = bool(sc.passivity.tdpa)
     e_min, e_step = m.get("E_net_min_J"), m.get("E_step_max_J")
+    carried = [m.get(f"tdpa_carried_max_{x}_J") for x in ("m", "s")]
+    carried = None if None in carried else max(carried)
+    # the observers' balance with the deficit the motors' clip left in it put back: TDPA's own promise
+    e_own = (float(np.min(r["E_net"] + r["carried_m"] + r["carried_s"])) if tdpa and "carried_m" in r.signals
+             and r.t.size else None)
     row = dict(case) | {
         "tdpa": tdpa, "engine": r.engine["name"], "status": r.status,
         "diverged_at_s": float(r.t[-1]) if r.status == "diverged" else None, "message": r.message,
@@ -146,9 +168,11 @@ def run_case(case: dict) -> dict:
         "lifts": m["lifts"], "lift_offs_s": m["lift_offs_s"], "s_e_max_m": m["s_e_max_m"],
         "saturated_fraction": m["saturated_fraction"],
         "tau_s_f_Hz": osc["f_Hz"], "tau_s_amp_Nm": osc["amp"], "tau_s_swing_Nm": osc["swing"],
-        "E_net_min_J": e_min, "E_step_max_J": e_step,
+        "E_net_min_J": e_min, "E_step_max_J": e_step, "E_net_own_min_J": e_own, "carried_max_J": carried,
+        "E_2port_min_J": m.get("E_2port_min_J"), "e_P_D_rms": m.get(f"e_P_D_rms_{win}"),
+        "e_F_D_rms": m.get(f"e_F_D_rms_{win}"), "e_P_floor_rms": m.get(f"e_P_floor_rms_{win}"),
         "capped_m": m.get("tdpa_capped_fraction_m"), "capped_s": m.get("tdpa_capped_fraction_s"),
-        "passivity_warning": warned, "bound": bound(tdpa, e_min, e_step, warned),
+        "passivity_warning": warned, "bound": bound(tdpa, e_own, warned),
         "warnings": warnings, "wall_s": wall}
     if case["controller"] in PAPER and case["group"] == "sweep":  # tau_s over 0.5 s at 1 kHz, for the figure
         span = (r.t >= 3.0) & (r.t < 3.5)
@@ -219,12 +243,20 @@ COLUMNS = (  # header, cell of a group of runs
     ("saturated", lambda g: _spread([r["saturated_fraction"] for r in g], 2)),
     ("min E_net [J]", lambda g: _spread([r["E_net_min_J"] for r in g])),
     ("E_step_max [J]", lambda g: _spread([r["E_step_max_J"] for r in g], 2)),
+    ("carried max [J]", lambda g: _spread([r.get("carried_max_J") for r in g], 2)),
+    ("min E_2port [J]", lambda g: _spread([r.get("E_2port_min_J") for r in g], 3)),
     ("capped m / s", lambda g: "-" if g[0]["capped_m"] is None else
      f"{_spread([r['capped_m'] for r in g], 2)} / {_spread([r['capped_s'] for r in g], 2)}"),
     ("bound", _bound),
 )
-PAPER_COLUMNS = (  # the paper's methods: no E_net; tau_s's oscillation instead
-    *COLUMNS[:14],
+PAPER_COLUMNS = (  # the paper's methods: no E_net; the delayed errors, E_2port and tau_s's oscillation instead
+    *COLUMNS[:10],
+    ("RMS e_P_D [m]", lambda g: _spread([r.get("e_P_D_rms") for r in g])),
+    ("RMS e_P floor [m]", lambda g: _spread([r.get("e_P_floor_rms") for r in g])),
+    COLUMNS[10],
+    ("RMS e_F_D [N]", lambda g: _spread([r.get("e_F_D_rms") for r in g])),
+    *COLUMNS[11:14],
+    ("min E_2port [J]", lambda g: _spread([r.get("E_2port_min_J") for r in g], 3)),
     ("tau_s peak f [Hz]", lambda g: _spread([r["tau_s_f_Hz"] for r in g], 3)),
     ("tau_s peak amp [N m]", lambda g: _spread([r["tau_s_amp_Nm"] for r in g], 3)),
     ("tau_s swing [N m]", lambda g: _spread([r["tau_s_swing_Nm"] for r in g], 3)),
@@ -258,13 +290,16 @@ def tables(rows: list[dict], cmd: str, wall: float, workers) -> str:
     lines = [f"Made by `{cmd}` ({len(rows)} runs, {wall / 60:.1f} min on {workers} workers). Cells of the lossy"
              f" case: mean [min, max] over seeds {', '.join(map(str, SEEDS))}. \"window\": the lifted window where"
              " the body lifted, else the steady one. \"saturated\": fraction of control steps with an applied"
-             " torque at teleop.tau_max. \"bound\": TDPA's promise min E_net >= -E_step_max_J held, was broken"
-             " with the passivity warning (warned), or broken silently (BROKEN).", "",
-             "#### The paper's methods over round-trip delay", "",
+             " torque at teleop.tau_max. e_P is the controller's error (its kinematics), e_P_D = s_m(t - T_fwd) -"
+             " alpha s_s(t) its delayed form, \"e_P floor\" = |ds_m/dt| T_fwd (teleop_mj.metrics); e_P_tip (the tips'"
+             " physical error) is in delay_study.json. \"carried max\": the largest deficit TDPA's controllers asked of"
+             " a clipped motor (teleop_mj.laws.passivity.book). \"bound\": TDPA's promise min(E_net + carried) >="
+             " -1e-9 J held, was broken with the passivity warning (warned), or broken silently (BROKEN).", "",
+             "#### The paper's methods over one-way delay", "",
              table([r for r in sweep if r["controller"] in PAPER], PAPER_COLUMNS), "",
              "#### The paper's methods with one control step of computation delay (sim.compute_delay = 1)", "",
              table([r for r in rows if r["group"] == "compute"], PAPER_COLUMNS), "",
-             "#### The classic architectures over round-trip delay", "",
+             "#### The classic architectures over one-way delay", "",
              table([r for r in sweep if r["controller"] in CLASSIC]), "",
              f"#### {LOSSY_LABEL}, {len(SEEDS)} seeds", "",
              "The paper's methods:", "",
@@ -274,7 +309,7 @@ def tables(rows: list[dict], cmd: str, wall: float, workers) -> str:
              "#### Reduced packet rates", "",
              table([r for r in rows if r["group"] == "rate"]), "",
              "#### TDPA's bound over every TDPA-on run", "",
-             f"{n_on} TDPA-on runs: {len(b['held'])} kept min E_net >= -E_step_max_J"
+             f"{n_on} TDPA-on runs: {len(b['held'])} kept min(E_net + carried) >= -1e-9 J"
              f" ({len(b['held, cap bound (warned)'])} of them still warned, a cap having bound),"
              f" {len(b['warned'])} fell below it and carry the passivity warning, {len(b['BROKEN'])} fell below"
              f" it silently, {len(b['no E_net'])} logged no E_net."]
@@ -304,7 +339,7 @@ def figure(rows: list[dict], path: Path) -> None:
             pts = [r for r in sweep if r["controller"] == c and r["tdpa"] == tdpa]
             if not pts:
                 continue
-            rt = [max(r["rt_ms"], 0.1) for r in pts]  # 0 ms drawn at 0.1 ms on the log axis
+            rt = [max(r["rt_ms"] / 2, 0.05) for r in pts]  # one way; 0 ms drawn at 0.05 ms on the log axis
             style = dict(marker="o" if not tdpa else "s", ls="-" if not tdpa else "--", color=colours[c],
                          mfc="none" if tdpa else colours[c], label=c + (" + TDPA" if tdpa else ""))
             ok = [r["status"] == "ok" and r["lifts"] > 0 for r in pts]
@@ -319,7 +354,7 @@ def figure(rows: list[dict], path: Path) -> None:
         ax.set_xscale("log")
         if any(math.isfinite(y) and y > 0 for ln in ax.lines for y in ln.get_ydata()):
             ax.set_yscale("log")
-        ax.set_xlabel("round-trip delay [ms] (0 drawn at 0.1)")
+        ax.set_xlabel("one-way delay [ms] (0 drawn at 0.05)")
         ax.set_title(title + (" (x: diverged or never lifted)" if ax is ax_p else ""))
         ax.grid(True, which="both", alpha=0.3)
     ax_p.legend(fontsize=7, ncol=2)
@@ -339,7 +374,7 @@ def figure(rows: list[dict], path: Path) -> None:
     for rt, colour in ((0, "k"), (0.2, "tab:blue"), (2, "tab:red"), (100, "tab:green")):
         r = next((r for r in sweep if r["controller"] == "endob" and r["rt_ms"] == rt and "tau_s_trace" in r), None)
         if r:
-            ax_tau.plot(r["tau_s_trace"][0], r["tau_s_trace"][1], color=colour, lw=0.8, label=f"{rt:g} ms round trip")
+            ax_tau.plot(r["tau_s_trace"][0], r["tau_s_trace"][1], color=colour, lw=0.8, label=f"{rt / 2:g} ms one way")
     ax_tau.set_title("endob split: tau_s [N m], 3.0-3.5 s (1 kHz samples)")
     ax_tau.set_xlabel("t [s]")
     ax_tau.legend(fontsize=8)
@@ -411,6 +446,8 @@ def main(argv=None) -> int:
             print(f"delay_study: cannot replot {args.replot}: {e}; give a delay_study.json this script wrote",
                   file=sys.stderr)
             return 2
+        for r in rows:  # a JSON written with round-trip labels: the one-way ones
+            r["case"] = case_label(r["group"], r["rt_ms"], r.get("rate_hz"))
         args.out.mkdir(parents=True, exist_ok=True)
         write(args.out, rows, cmd, wall, workers)
         return 1 if bound_summary(rows)["BROKEN"] else 0

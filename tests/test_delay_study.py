@@ -29,10 +29,20 @@ def test_oscillation_finds_a_saturated_limit_cycle_and_the_sampling_limit():
 
 
 def test_bound_marks_a_silent_breach_apart_from_a_warned_one():
-    assert ds.bound(True, -1e-4, 2e-4, False) == "held"
-    assert ds.bound(True, -3e-4, 2e-4, True) == "warned"
-    assert ds.bound(True, -3e-4, 2e-4, False) == "BROKEN"
-    assert ds.bound(False, -3e-4, 2e-4, False) is None
+    """The standard observer's promise: min(E_net + carried) >= -1e-9 J (rounding)."""
+    assert ds.bound(True, -1e-10, False) == "held"
+    assert ds.bound(True, -1e-8, True) == "warned"
+    assert ds.bound(True, -1e-8, False) == "BROKEN"
+    assert ds.bound(False, -1e-8, False) is None
+    assert ds.bound(True, None, False) is None
+
+
+def test_labels_are_one_way_delays():
+    cases = ds.cases(10.0)
+    sweep = {c["case"] for c in cases if c["group"] == "sweep"}
+    assert {"0 ms", "0.1 ms (1 step)", "1 ms", "500 ms"} <= sweep and "1000 ms" not in sweep
+    one = next(c for c in cases if c["case"] == "50 ms" and c["controller"] == "pp")
+    assert one["overrides"]["channel.delay"] == 0.05 and one["rt_ms"] == 100
 
 
 def test_stochastic_cases_run_over_seeds_and_rates_have_tdpa_off_rows():

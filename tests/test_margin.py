@@ -38,6 +38,7 @@ def test_a_pass_above_a_failing_delay_does_not_make_a_margin():
     assert found["monotone"] is False and found["largest_seen"] == 60
     row = {"rtt_margin_s": 1.2e-3, "rtt_first_fail_s": 1.4e-3, "monotone": False, "rtt_largest_passing_s": 12e-3}
     assert margin.cell(row) == "1.2 ms (passes again at 12 ms)"
+    assert margin.cell(row, margin.OW) == "0.6 ms (passes again at 6 ms)"  # the one-way table
 
 
 def test_the_probe_has_equal_delays_of_whole_control_steps():
@@ -115,7 +116,7 @@ def test_margin_end_to_end_writes_table_json_and_figure(tmp_path, capsys):
     else:
         assert stable[st["one_way_steps"]] and not stable[st["one_way_steps"] + 1]
     assert set(pp["task_sensitivity"]) == {"-0.2", "+0.2"}
-    assert "stability margin / task margin" in md and "tightened" in md and "Round-trip" in md
+    assert "stability margin / task margin" in md and "tightened" in md and "One-way delays" in md
 
 
 @pytest.mark.parametrize("argv, text", [

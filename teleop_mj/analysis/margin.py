@@ -6,7 +6,8 @@ cycle, no energy generated) and the task margin (below which it still does the t
                      [--set KEY=VALUE]... [--duration S] [--max-rtt S] [--lift-min M] [--e-p-tip-max M]
                      [--e-f-max N] [--sensitivity F] [--workers N] [--seed N] [--out DIR] [--quiet]
 
-Delays are round trips (RTT = 2 x the one-way delay, the same both ways).
+The table and figure give one-way delays (the same both ways, half the round trip); margin.json keeps the round
+trips (rtt_*) the bisection runs on.
 
 writes margin.json, margin.md (the table) and margin.png into a fresh DIR (never an existing
 non-empty one). For each controller, TDPA (passivity.tdpa) off and on where the controller takes it
@@ -401,7 +402,7 @@ def run(args, argv) -> int:
     t0 = time.perf_counter()
     rows = run_jobs(margin_row, jobs, args.workers, None if args.quiet else lambda row: (
         f"{row['controller']} tdpa={'on' if row['tdpa'] else 'off'} compute_delay={row['compute_delay']}:"
-        f" RTT margins: stability {cell(row['stability'])}, task {cell(row)} ({len(row['probes'])} probes,"
+        f" one-way margins: stability {cell(row['stability'], OW)}, task {cell(row, OW)} ({len(row['probes'])} probes,"
         f" {row['wall_s']:.0f} s)"))
     order = {(j[1], j[2], j[3]): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["controller"], r["tdpa"], r["compute_delay"])])
@@ -450,17 +451,21 @@ def ms(v) -> str:
     return "n/a" if v is None else f"{v * 1e3:.4g} ms"
 
 
-def cell(row: dict) -> str:
+def cell(row: dict, scale: float = 1.0) -> str:
+    """A margin's cell in ms: the round trip (scale 1) or the one-way delay (scale 0.5)."""
     if "na" in row:
         return "n/a"
     if row["rtt_margin_s"] is None:
         return "none (fails at 0)"
     if row["rtt_first_fail_s"] is None:
-        return f">= {row['rtt_margin_s'] * 1e3:.4g} ms"
-    cell = f"{row['rtt_margin_s'] * 1e3:.4g} ms"
+        return f">= {row['rtt_margin_s'] * scale * 1e3:.4g} ms"
+    cell = f"{row['rtt_margin_s'] * scale * 1e3:.4g} ms"
     if not row.get("monotone", True):  # it does the task again at a longer delay: say so
-        cell += f" (passes again at {row['rtt_largest_passing_s'] * 1e3:.4g} ms)"
+        cell += f" (passes again at {row['rtt_largest_passing_s'] * scale * 1e3:.4g} ms)"
     return cell
+
+
+OW = 0.5  # the table's delays: one way, half the round trip (margin.json keeps the round trips, rtt_*)
 
 
 def table(doc: dict) -> str:
@@ -469,13 +474,14 @@ def table(doc: dict) -> str:
     keys = sorted({(r["tdpa"], r["compute_delay"]) for r in doc["rows"]})
     two = any("stability" in r for r in doc["rows"])
     head = [f"TDPA {'on' if t else 'off'}, compute_delay {d}" for t, d in keys]
-    lines = ["Round-trip delays (RTT = 2 x one way)." + (" Each cell: stability margin / task margin." if two else ""),
+    lines = ["One-way delays (half the round trip; margin.json keeps round trips, rtt_*)."
+             + (" Each cell: stability margin / task margin." if two else ""),
              "", f"| controller | {' | '.join(head)} |", "|---|" + "---|" * len(keys)]
     by = {(r["controller"], r["tdpa"], r["compute_delay"]): r for r in doc["rows"]}
     names = list(dict.fromkeys(r["controller"] for r in doc["rows"]))
 
     def both(r):
-        return cell(r) if "stability" not in r else f"{cell(r['stability'])} / {cell(r)}"
+        return cell(r, OW) if "stability" not in r else f"{cell(r['stability'], OW)} / {cell(r, OW)}"
 
     for n in names:
         lines.append(f"| {n} | " + " | ".join(both(by[(n, *k)]) if (n, *k) in by else "-" for k in keys) + " |")
@@ -488,7 +494,7 @@ def table(doc: dict) -> str:
         for r in sens:
             ts = r["task_sensitivity"]
             lines.append(f"| {r['controller']} | {'on' if r['tdpa'] else 'off'} | {r['compute_delay']} |"
-                         f" {cell(ts[f'{-f:+g}'])} | {cell(r)} | {cell(ts[f'{f:+g}'])} |")
+                         f" {cell(ts[f'{-f:+g}'], OW)} | {cell(r, OW)} | {cell(ts[f'{f:+g}'], OW)} |")
     lines += ["", "First failing round trip and why:", ""]
     for r in doc["rows"]:
         if "na" in r:
@@ -497,7 +503,7 @@ def table(doc: dict) -> str:
             if x is None or x["rtt_first_fail_s"] is None:
                 continue
             lines.append(f"- {r['controller']}, TDPA {'on' if r['tdpa'] else 'off'}, compute_delay {r['compute_delay']},"
-                         f" {label}: {ms(x['rtt_first_fail_s'])}: {x['why_failed'][:160]}")
+                         f" {label}: {ms(x['rtt_first_fail_s'] * OW)} one way: {x['why_failed'][:160]}")
     return "\n".join(lines)
 
 
@@ -515,7 +521,7 @@ def draw(doc: dict, path: Path) -> None:
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     width = 0.8 / max(1, len(keys))
-    floor = doc["control_dt_s"] * 1e3  # ms: bars of margin 0 drawn at one control period, marked
+    floor = doc["control_dt_s"] * 1e3 * OW  # ms: bars of margin 0 drawn at half a control period, marked
     for i, k in enumerate(keys):
         xs, hs, ss = [], [], []
         for j, n in enumerate(names):
@@ -523,18 +529,18 @@ def draw(doc: dict, path: Path) -> None:
             if r is None or "na" in r:
                 continue
             xs.append(j + (i - (len(keys) - 1) / 2) * width)
-            hs.append(max(floor, (r["rtt_margin_s"] or 0.0) * 1e3))
+            hs.append(max(floor, (r["rtt_margin_s"] or 0.0) * OW * 1e3))
             if "stability" in r:
-                ss.append((xs[-1], max(floor, (r["stability"]["rtt_margin_s"] or 0.0) * 1e3)))
+                ss.append((xs[-1], max(floor, (r["stability"]["rtt_margin_s"] or 0.0) * OW * 1e3)))
         bars = ax.bar(xs, hs, width, label=f"TDPA {'on' if k[0] else 'off'}, compute_delay {k[1]}: task margin")
         if ss:
             ax.plot(*zip(*ss), "v", ms=9, color=bars.patches[0].get_facecolor(), mec="k",
                     label=f"TDPA {'on' if k[0] else 'off'}, compute_delay {k[1]}: stability margin")
-    ax.axhline(doc["max_rtt_s"] * 1e3, color="k", ls="--", lw=1, label="largest RTT searched")
+    ax.axhline(doc["max_rtt_s"] * OW * 1e3, color="k", ls="--", lw=1, label="largest delay searched")
     ax.set_yscale("log")
     ax.set_xticks(range(len(names)), names)
-    ax.set_ylabel("round-trip delay margin [ms] (bottom: none)")
-    ax.set_title("Delay margins (round trip): bars the task margin, triangles the stability margin")
+    ax.set_ylabel("one-way delay margin [ms] (bottom: none)")
+    ax.set_title("Delay margins (one way): bars the task margin, triangles the stability margin")
     ax.grid(True, axis="y", which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.savefig(path)
