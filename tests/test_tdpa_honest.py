@@ -29,15 +29,15 @@ def passivity_warning(warnings):
 def test_the_standard_observer_leaves_no_deficit_but_what_the_motor_could_not_apply(name, delay):
     """Issue 22, item 2 (one way delays): the observer counts the current sample before the controller acts, so
     an uncapped controller leaves W >= 0 after every step (to rounding: -1e-9 J) except for the deficit the
-    motor's torque limit kept it from dissipating, which it carries (carried_m, carried_s). pf at 50 ms and 4ch at
-    100 ms: min E_net >= -1e-9 J itself. pp at 0.5 s saturates its slave: what is carried is warned about."""
+    motor's torque limit kept it from dissipating, which it carries (carried_m, carried_s). pp at 0.5 s and 4ch at
+    100 ms: min E_net >= -1e-9 J itself. pf at 50 ms saturates its slave: what it carries is warned about."""
     r, m, warnings = tdpa_run(name, delay, 3.0, **({"coupling.C_2": 1.5} if name == "4ch" else {}))
     assert r.status == "ok"
     assert m["tdpa_active_fraction_m"] > 0 or m["tdpa_active_fraction_s"] > 0  # TDPA did act
     assert m["tdpa_capped_fraction_m"] == m["tdpa_capped_fraction_s"] == 0.0
     assert np.min(r["E_net"] + r["carried_m"] + r["carried_s"]) >= -1e-9
     carried = [w for w in warnings if w.startswith("TDPA's dissipation was cut")]
-    if name == "pp":
+    if name == "pf":
         assert m["tdpa_carried_max_s_J"] > m["E_step_max_J"] and m["E_net_min_J"] < -1e-9 and carried
     else:
         assert m["E_net_min_J"] >= -1e-9 and passivity_warning(warnings) == [] and carried == []

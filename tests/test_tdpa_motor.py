@@ -16,7 +16,8 @@ L, ALPHA, BETA, DT = 0.5, 0.2, 0.04, 1e-4
     (10.0, 30.0, 1.0),     # both within the limit: all applied
     (10.0, 70.0, 0.5),     # the clip at 40 takes half of the damping's torque
     (50.0, 70.0, 0.0),     # already saturated, the damping pushes further out: nothing applied
-    (50.0, 20.0, 2 / 3),   # saturated, the damping pulls back into the range: 40 - 20 of its 30 N m
+    (50.0, 20.0, 1.0),     # saturated without it, the damping pulls the torque into range: applied whole
+    (50.0, -70.0, 2 / 3),  # across the whole range: 80 of its 120 N m
     (-10.0, -70.0, 0.5),   # the same at the lower limit
     (5.0, 5.0, 1.0),       # no torque from the damping
 ])
@@ -29,7 +30,7 @@ def test_book_keeps_the_applied_share_and_carries_the_rest():
     b = law.book(s, 0.25)
     assert b.E_pc == pytest.approx(0.2) and b.booked == pytest.approx(0.1)
     assert b.carried == pytest.approx(0.3) and b.W == pytest.approx(-0.3)
-    assert (b.E_in, b.E_out, b.damping) == (1.0, 2.0, 3.0)
+    assert (b.E_in, b.E_out) == (1.0, 2.0) and b.damping == pytest.approx(0.75)  # the damping applied
     assert law.book(s, 1.0) is s
 
 
@@ -41,7 +42,8 @@ def master(tau_max):
 
 def test_a_clipped_master_books_only_what_its_motor_applies():
     """pf master pushed by a force it outputs into (-100 N received, moving up): the controller's damping would
-    need more torque than tau_max allows; E_pc holds only the share the clip let through, W the rest."""
+    need more torque than tau_max allows; the half applies the share the motor can (the clip's torque), E_pc
+    books that share, W carries the rest."""
     local, remote = LocalReading(q=0.1, dq=0.2), (-100.0, 0.0)
     free, twin = master(1e9), master(1e9)
     twin.port.constants = twin.port.constants._replace(act=0.0)  # observer only: the torque without damping
@@ -54,7 +56,8 @@ def test_a_clipped_master_books_only_what_its_motor_applies():
     assert clipped is not None, (tau_0, tau_pc)
     clipped.send(local)
     tau = clipped.step(local, remote)
-    assert tau == pytest.approx(lim, rel=1e-12) and clipped.saturated == 1.0
+    assert tau == pytest.approx(lim, rel=1e-12)  # the torque the clip would have given
+    assert clipped.port.damping == pytest.approx(free.port.damping / 2, rel=1e-9)
     assert clipped.port.E_pc == pytest.approx(free.port.E_pc / 2, rel=1e-9)
     assert clipped.port.carried == pytest.approx(free.port.E_pc / 2, rel=1e-9)
     assert clipped.port.W == pytest.approx(-clipped.port.carried, rel=1e-9)

@@ -38,14 +38,14 @@ controller wanted more than its cap: the loop logs it, the metrics count it and 
 (With W < 0 and v or F ~ 0 the controller cannot act; that deficit also waits in W.) ``a_max = inf``, ``dv_max = inf`` are uncapped.
 
 The motor's limit (``applied``, ``book``). The damping acts through the half's motor torque, clipped to
-tau_max. What the clip takes away was never dissipated: once the half's torque is known, ``book`` keeps in
-E_pc only the fraction phi of this step's booked dissipation the motor applied, phi = (clip(tau_pc) -
-clip(tau_0)) / (tau_pc - tau_0) with tau_pc, tau_0 the half's torques before the clip with and without the
-damping (exact: the clip is what the motor applies). The rest, (1 - phi) x booked, stays in W: ``carried``, the
-part of the deficit the clip left after this step (the controller asks for it again in the next steps, so a
-saturated motor lets it grow); the loop logs it and teleop_mj.health warns when it grows past one period's
-port energy. For an admittance port phi is read on this step's torque: the
-yield also stays in the command's drift, which later steps' torques see.
+tau_max. Before the half applies it, ``applied`` reads the half's torques before the clip with and without
+the damping, tau_pc and tau_0: where tau_pc is within the limit the motor applies the damping whole (phi = 1);
+else only the share phi = (clip(tau_pc) - clip(tau_0)) / (tau_pc - tau_0) of its torque gets through. ``book``
+then keeps phi of the damping: the half applies phi x damping (the same torque, the clip's, wherever tau_0
+is within the limit, so an admittance half's command drift takes only the yield that acted) and E_pc books
+phi of the dissipation. The rest, (1 - phi) x booked, stays in W: ``carried``, the deficit the clip left
+after this step, which the controller asks for again in the next steps; the loop logs it and
+teleop_mj.health warns when it grows past one period's port energy.
 
 Drift compensation (``drift_tau`` > 0, admittance ports whose half keeps a ``drift``: pp, pf). The
 yields c F accumulate into an offset of the slave's command from the master's position. As in the
@@ -116,22 +116,23 @@ def step(c, s, p_in, p_out, F, v, E_in_there, drift):
 @jitable
 def applied(tau_0, tau_pc, tau_max):
     """phi: the fraction of the damping's torque the motor applies, from the half's torques before the clip
-    without (tau_0) and with (tau_pc) the damping; 1 where the damping moves no torque."""
+    without (tau_0) and with (tau_pc) the damping; 1 where tau_pc is within the limit (or the damping moves no
+    torque)."""
     d = tau_pc - tau_0
-    if d == 0.0:
+    if d == 0.0 or -tau_max <= tau_pc <= tau_max:
         return 1.0
     return (min(max(tau_pc, -tau_max), tau_max) - min(max(tau_0, -tau_max), tau_max)) / d
 
 
 @jitable
 def book(s, phi):
-    """The state with only the applied fraction phi of this step's booked dissipation kept in E_pc and W; the
-    rest carried (it stays out of E_pc: W is lower by it)."""
+    """The state with the damping the motor applies, phi x damping, and only that share of this step's
+    dissipation in E_pc and W; the rest carried (it stays out of E_pc: W is lower by it)."""
     if phi >= 1.0 or s.booked == 0.0:
         return s
     lost = (1.0 - phi) * s.booked
-    return State(s.E_in, s.E_out, s.E_pc - lost, s.W - lost, s.damping, s.capped, s.dv_drift, s.booked - lost,
-                 lost)
+    return State(s.E_in, s.E_out, s.E_pc - lost, s.W - lost, phi * s.damping, s.capped, s.dv_drift,
+                 s.booked - lost, lost)
 
 
 @jitable

@@ -106,6 +106,7 @@ class TDPA:
             tau_0 = self.half.free_torque(local, inner, 0.0, ps.dv_drift)
             self.port.state = book(ps, applied(tau_0, self.half.free_torque(local, inner, pc, ps.dv_drift),
                                                self.half.tau_max))
+            pc = self.port.state.damping  # the share the motor applies
         tau = self.half.step(local, inner, pc, ps.dv_drift) if self.drift_comp else self.half.step(local, inner, pc)
         self.saturated = self.half.saturated
         return tau
