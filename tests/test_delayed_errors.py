@@ -88,3 +88,15 @@ def test_the_two_port_energy_counts_what_the_teleoperator_generates():
     np.testing.assert_allclose(E, 0.0, atol=1e-15)
     E = metrics.two_port_trace(-BETA * f_e, ALPHA * s_s, 2 * f_e, s_s, ALPHA, BETA)
     assert E[-1] == pytest.approx(-32.0 * 0.002, rel=1e-12) and np.all(np.diff(E) < 0)
+
+
+def test_a_result_saved_without_E_2port_gets_it_derived_on_load(split_run, tmp_path):
+    from teleop_mj.result import Result
+
+    split_run.save(tmp_path / "r")
+    ts = tmp_path / "r" / "timeseries.npz"
+    with np.load(ts) as npz:
+        old = {k: npz[k] for k in npz.files if k != "E_2port"}
+    np.savez(ts, **old)  # as saved before E_2port was a signal
+    back = Result.load(tmp_path / "r")
+    np.testing.assert_array_equal(back["E_2port"], split_run["E_2port"])
