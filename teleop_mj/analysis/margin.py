@@ -27,7 +27,7 @@ A probe is stable (``stability``, the constants below, stated in margin.json) un
   at the limit);
 * **energy generated**: the scaled two-port at the physical ports (E_2port, teleop_mj.metrics) returned
   more than ENERGY_FRACTION = 10 % of the energy the hand put in: min E_2port < -0.1 E_h, E_h the integral of
-  max(P_h, 0) (on a wire the paper's method shows 0.04 %, the sampling's residue).
+  max(P_h, 0) (on a wire the paper's method shows 0.04-0.06 %, the sampling's residue).
 
 A probe passes the task (``verdict``, the task criteria ``Criteria``, all stated in margin.json):
 
