@@ -368,7 +368,8 @@ def figure(rows: list[dict], path: Path) -> None:
     ax_b.axhline(-1.0, color="k", lw=1, ls=":")
     ax_b.set_yscale("symlog", linthresh=1e-3)
     ax_b.set_xlabel("TDPA-on run (sweep, lossy seeds, rates, in the study's order)")
-    ax_b.set_title("min E_net / E_step_max (o: bound held, ^: broken and warned; line: -1)")
+    ax_b.set_title("min E_net / E_step_max (o: min(E_net + carried) >= -1e-9 J held, ^: broken, warned;\n"
+                   "below 0: a deficit carried past a clipped motor; line: -1, where that is warned)", fontsize=9)
     ax_b.grid(True, alpha=0.3)
     # the paper's split: tau_s at three delays
     for rt, colour in ((0, "k"), (0.2, "tab:blue"), (2, "tab:red"), (100, "tab:green")):
