@@ -26,11 +26,13 @@ contacts hold (eq. 12 holds only then).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from teleop_mj import storage
 from teleop_mj.control.nominal import NominalModel
 
 # columns of the per-step log written by teleop_mj.engine.python
@@ -46,6 +48,8 @@ SIGNALS = ("t", "s_h", "s_h_ref", "s_m", "s_s", "s_e", "f_h", "f_e", "e_P", "de_
            "q_m", "dq_m", "q_s", "dq_s", "ds_e", "s_m_tip", "s_s_tip", "e_P_tip", "tau_m_applied", "tau_s_applied")
 
 FLAGS = ("contact_h", "contact_e", "saturated")
+
+SIGNALS_FILE = "timeseries.chunks"  # a run's signals (teleop_mj.storage); older folders hold timeseries.npz
 
 
 @dataclass
@@ -112,6 +116,23 @@ class Result:
         return self.signals[name]
 
     @property
+    def samples(self) -> int:
+        """Logged samples (len(t)), without reading a stored run's signals."""
+        s = self.signals
+        return s.rows if isinstance(s, StoredSignals) else len(s["t"])
+
+    def blocks(self, names, size: int = storage.CHUNK_ROWS):
+        """{name: signal} over consecutive rows, ``size`` at a time from row 0 (all of them for none logged:
+        one empty block): what metrics and the artifacts read, in flat memory for a stored run."""
+        names = tuple(names)
+        if isinstance(self.signals, StoredSignals):
+            yield from self.signals.blocks(names, size)
+            return
+        n = self.samples
+        for a in range(0, max(n, 1), size):
+            yield {k: self.signals[k][a:a + size] for k in names}
+
+    @property
     def t(self) -> np.ndarray:
         return self.signals["t"]
 
@@ -146,20 +167,42 @@ class Result:
                    mujoco_warnings=plant.warnings())
 
     @classmethod
+    def from_stream(cls, stream: "LogStream", *, scenario, controller: str, plant, wall_s: float, steps: int,
+                    seed: int, status: str = "ok", message: str = "", stop_signal: str = "") -> "Result":
+        """The Result of a run whose log ``stream`` wrote to its file (closed here): its signals read from it."""
+        stream.close()
+        signals = StoredSignals(stream.path)
+        return cls(signals=signals, scenario=scenario, controller=controller, control_dt=signals.control_dt,
+                   steps=steps, wall_s=wall_s, seed=seed, l_m=plant.l_m, l_s=plant.l_s, status=status,
+                   message=message, stop_signal=stop_signal, s_e0=plant.s_e0, mujoco_warnings=plant.warnings(),
+                   network=signals.network)
+
+    @classmethod
     def load(cls, folder: Path) -> "Result":
-        """A finished run back from its folder (timeseries.npz + summary.json)."""
+        """A run back from its folder: timeseries.chunks (or an older folder's timeseries.npz) + summary.json.
+
+        The signals of timeseries.chunks are read from the file when asked for (memory stays flat). A folder
+        without summary.json (a run killed part-way, kill -9) loads too: its signals up to the last chunk it
+        wrote, status "interrupted"."""
         import json
 
         from teleop_mj.scenario import Scenario
 
         folder = Path(folder)
+        have = (folder / "summary.json").exists()
+        if (folder / SIGNALS_FILE).exists():
+            signals = StoredSignals(folder / SIGNALS_FILE)
+            network = signals.network
+            if not have:
+                return signals.unfinished(cls)
+        else:
+            with np.load(folder / "timeseries.npz") as npz:
+                # a result saved before the applied torques were logged: they were the computed ones
+                signals = {k: npz[k if k in npz.files else k.removesuffix("_applied")].astype(np.float64)
+                           for k in SIGNALS}
+                network = tuple(k for k in npz.files if k not in SIGNALS)
+                signals.update({k: npz[k].astype(np.float64) for k in network})
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-        with np.load(folder / "timeseries.npz") as npz:
-            # a result saved before the applied torques were logged: they were the computed ones
-            signals = {k: npz[k if k in npz.files else k.removesuffix("_applied")].astype(np.float64)
-                       for k in SIGNALS}
-            network = tuple(k for k in npz.files if k not in SIGNALS)
-            signals.update({k: npz[k].astype(np.float64) for k in network})
         result = cls(network=network, channel=summary.get("channel") or {}, signals=signals,
                      scenario=Scenario.from_dict(summary["parameters"]), controller=summary["controller"],
                      control_dt=summary["control_dt_s"], steps=summary["steps"], wall_s=summary["wall_s"],
@@ -170,9 +213,29 @@ class Result:
         return result
 
     def save_npz(self, path: Path) -> None:
-        """timeseries.npz: float64 signals, with contact_h, contact_e, saturated as 0/1 uint8."""
+        """timeseries.npz (the older format, still read by ``load``): float64 signals, with contact_h,
+        contact_e, saturated as 0/1 uint8."""
         names = SIGNALS + self.network
         np.savez(path, **{k: (self.signals[k].astype(np.uint8) if k in FLAGS else self.signals[k]) for k in names})
+
+    def save_signals(self, folder: Path) -> Path:
+        """folder/timeseries.chunks (teleop_mj.storage): a streamed run's file is there already (kept); else
+        the signals themselves, block by block."""
+        path = Path(folder) / SIGNALS_FILE
+        s = self.signals
+        if isinstance(s, StoredSignals):
+            if s.path.resolve() != path.resolve():
+                import shutil
+
+                shutil.copyfile(s.path, path)
+            return path
+        names = SIGNALS + self.network
+        meta = _meta(self, kind="signals", network=self.network)
+        with storage.Writer(path, names, meta) as w:
+            for block in self.blocks(names):
+                w.append(np.column_stack([np.asarray(block[k], dtype=np.float64) for k in names])
+                         if len(block["t"]) else np.empty((0, len(names))))
+        return path
 
     def replace(self, **kw) -> "Result":
         return dataclasses.replace(self, **kw)
@@ -238,3 +301,150 @@ def derive(raw: dict[str, np.ndarray], scenario, *, l_m: float, l_s: float, cont
     both = (raw["contact_h"] > 0) & (raw["contact_e"] > 0)
     s["d_F"] = np.where(both, (e_F_next - s["e_F"]) / control_dt - u_F_applied - f_2n, 0.0)
     return {k: s[k] for k in SIGNALS}
+
+
+# ---------------------------------------------------------------- signals on disk (teleop_mj.storage)
+def _meta(result=None, *, kind: str, network=(), scenario=None, controller: str = "", seed: int = 0, plant=None,
+          control_dt: float = 0.0, decimated: bool = False) -> dict:
+    """What a signals file says of its run: enough to derive its signals and to load it without summary.json."""
+    if result is not None:
+        scenario, controller, seed, control_dt = result.scenario, result.controller, result.seed, result.control_dt
+        where = {"l_m": result.l_m, "l_s": result.l_s, "s_e0": result.s_e0, "tip_map": None}
+    else:
+        where = {"l_m": plant.l_m, "l_s": plant.l_s, "s_e0": plant.s_e0,
+                 "tip_map": getattr(plant, "tip_map", "linear")}
+    return {"kind": kind, "controller": controller, "seed": seed, "control_dt": control_dt, "decimated": decimated,
+            "network": list(network), **where, "parameters": scenario.to_dict()}
+
+
+class LogStream:
+    """Where a run streams its log as it runs: ``folder``/timeseries.chunks, the rows of LOG_COLUMNS
+    (+ NEXT_COLUMNS when decimated) and the network's columns, CHUNK_ROWS rows a chunk (teleop_mj.storage).
+    The loop (teleop_mj.engine.loop) opens it, writes complete rows and ends it with ``Result.from_stream``."""
+
+    def __init__(self, folder, chunk_rows: int = storage.CHUNK_ROWS):
+        self.path = Path(folder) / SIGNALS_FILE
+        self.chunk_rows = chunk_rows
+        self.writer: storage.Writer | None = None
+        self.first: np.ndarray | None = None  # the first row (the loop's statistics drop its torque step)
+        self.net_columns: tuple[str, ...] = ()
+
+    def open(self, *, scenario, controller: str, seed: int, plant, decimated: bool, net_columns) -> None:
+        self.net_columns = tuple(net_columns)
+        names = LOG_COLUMNS + (NEXT_COLUMNS if decimated else ()) + self.net_columns
+        control_dt = scenario.sim.dt * scenario.sim.steps_per_control
+        meta = _meta(kind="log", network=self.net_columns, scenario=scenario, controller=controller, seed=seed,
+                     plant=plant, control_dt=control_dt, decimated=decimated)
+        self.writer = storage.Writer(self.path, names, meta, self.chunk_rows)
+
+    def write(self, rows: np.ndarray, net: np.ndarray | None = None) -> None:
+        """Complete rows of the log (and the network's rows beside them)."""
+        if not len(rows):
+            return
+        if self.first is None:
+            self.first = np.array(rows[0])
+        self.writer.append(np.hstack([rows, net[: len(rows)]]) if self.net_columns else rows)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+class StoredSignals(MutableMapping):
+    """A run's signals in its timeseries.chunks, read when asked for: ``signals[name]`` the whole signal (the
+    same bits as the in-memory Result's), ``blocks`` a few rows at a time. A file of the log (a streamed run)
+    holds LOG_COLUMNS: the other signals are derived block by block (``derive``: element by element, so a block
+    has the bits of the whole); one of signals (``Result.save_signals``) holds them all. Signals set here
+    (``signals[name] = x``) stay in memory."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.file = storage.Reader(self.path)
+        meta = self.file.meta
+        self.meta, self.kind, self.rows = meta, meta["kind"], self.file.rows
+        self.network = tuple(meta["network"])
+        self.control_dt = meta["control_dt"]
+        self.names = SIGNALS + self.network
+        self._set: dict[str, np.ndarray] = {}
+        self._scenario = None
+
+    @property
+    def scenario(self):
+        if self._scenario is None:
+            from teleop_mj.scenario import Scenario
+
+            self._scenario = Scenario.from_dict(self.meta["parameters"])
+        return self._scenario
+
+    def _stored(self, names) -> bool:
+        return self.kind == "signals" or all(k in self.file.names for k in names)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name in self._set:
+            return self._set[name]
+        if name not in self.names:
+            raise KeyError(name)
+        if self._stored((name,)):
+            return self.file.read((name,))[name]
+        out = np.empty(self.rows)
+        for a in range(0, self.rows, self.file_rows):
+            out[a:a + self.file_rows] = self._block((name,), a, a + self.file_rows)[name]
+        return out
+
+    @property
+    def file_rows(self) -> int:
+        return self.file.chunks[0][1] if self.file.chunks else storage.CHUNK_ROWS
+
+    def __setitem__(self, name: str, value) -> None:
+        self._set[name] = value
+
+    def __delitem__(self, name: str) -> None:
+        raise TypeError("a stored run's signals cannot be deleted")
+
+    def __iter__(self):
+        return iter(dict.fromkeys(self.names + tuple(self._set)))
+
+    def __len__(self) -> int:
+        return len(set(self.names) | set(self._set))
+
+    def __contains__(self, name) -> bool:
+        return name in self._set or name in self.names
+
+    def blocks(self, names, size: int):
+        for a in range(0, max(self.rows, 1), size):
+            block = self._block([k for k in names if k not in self._set], a, a + size)
+            block.update({k: self._set[k][a:a + size] for k in names if k in self._set})
+            yield block
+
+    def _block(self, names, a: int, b: int) -> dict[str, np.ndarray]:
+        """{name: rows a..b-1} of the signals ``names``."""
+        if self._stored(names):
+            return self.file.read(names, a, b)
+        n, m = self.rows, self.meta
+        b = min(b, n)
+        # a row's next values are the next row's (the run's last row extrapolates from the one before it)
+        lo = a - 1 if (b >= n and a > 0 and not m["decimated"]) else a
+        hi = b if m["decimated"] else min(b + 1, n)
+        raw = self.file.read(LOG_COLUMNS + (NEXT_COLUMNS if m["decimated"] else ()), lo, hi)
+        if not m["decimated"]:
+            for name in NEXT_COLUMNS:
+                x = raw[name.removesuffix("_next")]
+                raw[name] = np.append(x[1:], 2 * x[-1:] - x[-2:-1] if len(x) > 1 else x[-1:])
+        raw = {k: v[a - lo:b - lo] for k, v in raw.items()}
+        sig = derive(raw, self.scenario, l_m=m["l_m"], l_s=m["l_s"], control_dt=self.control_dt, tip_map=m["tip_map"])
+        net = [k for k in names if k in self.network]
+        if net:
+            sig.update(self.file.read(net, a, b))
+        return {k: sig[k] for k in names}
+
+    def unfinished(self, cls) -> "Result":
+        """The Result of a run that wrote this file and never finished (no summary.json): what it wrote."""
+        m = self.meta
+        scenario = self.scenario
+        t_end = float(self.file.read(("t",), self.rows - 1)["t"][0]) if self.rows else 0.0
+        steps = int(round(t_end / scenario.sim.dt))
+        return cls(signals=self, scenario=scenario, controller=m["controller"], control_dt=self.control_dt,
+                   steps=steps, wall_s=0.0, seed=m["seed"], l_m=m["l_m"], l_s=m["l_s"], s_e0=m["s_e0"],
+                   network=self.network, status="interrupted",
+                   message=f"the run stopped before it saved its summary (killed?): its signals end at t = {t_end:.4f} s,"
+                           " the last chunk it wrote")

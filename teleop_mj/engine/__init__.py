@@ -12,17 +12,20 @@ from typing import Callable
 
 
 def simulate(scenario, controller, *, seed: int = 0, progress: Callable[[float], None] | None = None,
-             plant=None):
+             plant=None, stream=None):
     """Run ``scenario`` for scenario.sim.duration with ``controller`` (an object or a controller's name) on the
-    engine ``sim.engine`` picks; the Result's ``engine`` says which and why."""
+    engine ``sim.engine`` picks; the Result's ``engine`` says which and why. ``stream``: a
+    teleop_mj.result.LogStream the log is written to as the run goes (the Result then reads its file)."""
     engine, why = choose(scenario, controller, plant)
     if engine == "compiled":
         from teleop_mj.engine.compiled import simulate_compiled
 
-        return simulate_compiled(scenario, controller, seed=seed, progress=progress, plant=plant, reason=why)
+        return simulate_compiled(scenario, controller, seed=seed, progress=progress, plant=plant, reason=why,
+                                 stream=stream)
     from teleop_mj.engine.python import simulate_python
 
-    return simulate_python(scenario, controller, seed=seed, progress=progress, plant=plant, reason=why)
+    return simulate_python(scenario, controller, seed=seed, progress=progress, plant=plant, reason=why,
+                           stream=stream)
 
 
 def choose(scenario, controller, plant=None) -> tuple[str, str]:

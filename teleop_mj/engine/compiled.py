@@ -4,7 +4,7 @@ A numba ``cfunc`` of signature ``void(const mjModel*, mjData*)`` is registered w
 ``mujoco.set_mjcb_control``. MuJoCo calls it inside ``mj_step`` after the position and velocity
 stages and their sensors, before actuation: the point where ``mj_step1`` ends. There it runs
 ``kernels.control_step``: it senses state k (the plant's contact law and terms), runs the controller
-every N-th step, writes the log into preallocated arrays, and sets ``ctrl`` and ``qfrc_applied``
+every N-th step, writes the log into a bounded buffer (handed to the loop between chunks), and sets ``ctrl`` and ``qfrc_applied``
 for this step and the armature for the next; the operator's excitation it reads from the plant's table,
 as the Python engine does. That is the Python engine's mj_step1 / sense /
 controller / mj_step2 split, step for step. The run advances in chunks
@@ -238,7 +238,8 @@ def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
     return P
 
 
-def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None, plant=None, reason: str = ""):
+def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None, plant=None, reason: str = "",
+                      stream=None):
     """teleop_mj.engine.python.simulate_python on the compiled engine: the same Result, bit for bit."""
     from teleop_mj.control.registry import build
     from teleop_mj.errors import stop_requested
@@ -274,12 +275,15 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     decimated = L > 1
     width = K.LOG_WIDTH + (6 if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
-    LOG = np.zeros(n_rows * width)
+    # a bounded log: one chunk of mj_step adds at most WARNING_CHECK rows, and the rows go to the loop (kept in
+    # memory, or streamed to disk) once Loop.CHUNK are held
+    cap = min(n_rows, Loop.CHUNK + WARNING_CHECK + 1)
+    LOG = np.zeros(cap * width)
     net_width = (plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two
                  else site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
                  else K.net_width(P[K.P_APPLIED] != 0.0))
     assert not two or net_width == len(c.NETWORK_COLUMNS)
-    NET = np.zeros(n_rows * net_width if two else 1)
+    NET = np.zeros(cap * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
     RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
@@ -292,7 +296,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays] + [d._address], dtype=np.int64)
     assert len(arrays) == _ARRAYS and len(table) == _TABLE and d.sensordata.size == 22
 
-    loop = Loop(scenario, plant, c, seed, progress=progress)  # the Python engine's noise, checks and ending
+    loop = Loop(scenario, plant, c, seed, progress=progress, stream=stream)  # the Python engine's noise, checks, ending
     noise = NOISE.reshape(-1, 6) if noisy else None
     drawn = 0  # noise blocks drawn so far, in the Python engine's order
     warn = d.warning
@@ -315,6 +319,18 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
         hand = code == K.STOP_LOST_HAND
         raise plant.contact_lost(S[K.S_T], LOST_HAND if hand else LOST_BODY, S[K.S_LOST_Q], S[K.S_LOST_SV],
                                  S[K.S_LOST_NZ])
+
+    def keep_rows() -> None:
+        """The complete rows logged so far to the loop; an open decimated row moves to the buffer's start."""
+        n = int(S[K.S_ROWS])
+        done = n - (1 if decimated and S[K.S_OPEN] != 0.0 else 0)
+        loop.keep(LOG[: done * width].reshape(done, width), NET[: done * net_width].reshape(done, net_width)
+                  if two else None)
+        if done < n:
+            LOG[:width] = LOG[done * width:n * width]
+            if two:
+                NET[:net_width] = NET[done * net_width:n * net_width]
+        S[K.S_ROWS] = n - done
 
     def sync_plant() -> None:
         plant.k = int(S[K.S_K])
@@ -346,6 +362,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                     raise_stop()
                 k = int(S[K.S_K])
                 sync_plant()
+                if S[K.S_ROWS] >= Loop.CHUNK:
+                    keep_rows()
                 if (k - 1) % WARNING_CHECK == 0:
                     if stop_requested() or warn.number.any():
                         sense_final()  # the Python loop sensed this state before its checks
@@ -369,6 +387,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     net = None
     if two:  # the links' counts are in their states, which the kernels ran on
         net = NET[: rows_n * net_width].reshape(rows_n, net_width)
+    loop.keep(rows, net)
+    rows, net = loop.rows()
     return loop.result(rows, net, wall_s=wall, engine={"name": "compiled", "reason": reason, **jit},
                        totals=(S[K.S_TV_M], S[K.S_TV_S], S[K.S_N_SAT]))
 

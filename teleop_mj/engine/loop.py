@@ -37,10 +37,14 @@ class Loop:
     two sites NETWORK_COLUMNS and network_row()), its sensor noise from ``seed``.
 
     log_every: log every this many control steps (None: sim.log_every; 0: keep no log); stops: stop
-    requests and Ctrl-C end the run (status "interrupted"), else they propagate (the environment)."""
+    requests and Ctrl-C end the run (status "interrupted"), else they propagate (the environment);
+    stream: a teleop_mj.result.LogStream the log goes to as the run goes (CHUNK rows at a time: memory stays
+    flat), else it is kept in memory."""
+
+    CHUNK = 4096  # rows the Python engine keeps before it hands them to the stream
 
     def __init__(self, scenario, plant, controller, seed: int, *, progress=None, log_every: int | None = None,
-                 stops: bool = True):
+                 stops: bool = True, stream=None):
         sim = scenario.sim
         self.scenario, self.plant, self.controller, self.seed = scenario, plant, controller, seed
         self.n_steps = int(round(sim.duration / sim.dt))
@@ -60,6 +64,10 @@ class Loop:
         self.tv_m = self.tv_s = self.n_sat = 0.0  # over every control step, for a decimated log
         self.progress, self.tick, self.stops = progress, max(1, self.n_steps // 200), stops
         self.status, self.message, self.stop_signal = "ok", "", ""
+        self.stream = stream
+        if stream is not None:
+            stream.open(scenario=scenario, controller=controller.name, seed=seed, plant=plant,
+                        decimated=self.decimated, net_columns=self.net_columns)
 
     def measure(self, j: int):
         """The Measurement of control step j (state j sensed, steps in order from 0); closes the row a
@@ -86,6 +94,8 @@ class Loop:
             self.log.extend(log_row(st, p, c.u_P, c.u_F, tau_m, tau_s, c.d_P_hat, c.d_F_hat, saturated, a_m, a_s))
             if self.net_columns:
                 self.net_log.extend(c.network_row())
+            if self.stream is not None and len(self.log) >= self.CHUNK * self.width:
+                self.flush()
         k = p.k
         end = k + self.N
         for k in range(k, end if end < self.n_steps else self.n_steps):
@@ -133,6 +143,28 @@ class Loop:
             self.status, self.stop_signal = "interrupted", getattr(exc, "signal_name", "SIGINT")
             self.message = f"interrupted by {self.stop_signal} at t = {self.plant.t:.4f} s"
 
+    def keep(self, rows: np.ndarray, net: np.ndarray | None) -> None:
+        """Complete rows of the log (the compiled engine's, between its chunks): to the stream, else kept."""
+        if self.stream is not None:
+            self.stream.write(rows, net)
+            return
+        self.log.frombytes(np.ascontiguousarray(rows).tobytes())
+        if net is not None:
+            self.net_log.frombytes(np.ascontiguousarray(net[: len(rows)]).tobytes())
+
+    def flush(self) -> None:
+        """The complete rows kept so far to the stream (an open decimated row stays until it is closed)."""
+        n = len(self.log) // self.width - (1 if self.decimated else 0)
+        if n <= 0:
+            return
+        w, nw = self.width, len(self.net_columns)
+        rows = np.frombuffer(self.log, dtype=np.float64, count=n * w).reshape(n, w).copy()
+        net = np.frombuffer(self.net_log, dtype=np.float64, count=n * nw).reshape(n, nw).copy() if nw else None
+        del self.log[:n * w]
+        if nw:
+            del self.net_log[:n * nw]
+        self.stream.write(rows, net)
+
     def rows(self) -> tuple[np.ndarray, np.ndarray | None]:
         """The log so far (rows of LOG_COLUMNS [+ NEXT_COLUMNS]) and the network's rows; at the run's end: an
         open decimated row is closed with the state the run ended in."""
@@ -141,6 +173,11 @@ class Loop:
         rows = np.frombuffer(self.log, dtype=np.float64).reshape(-1, self.width)
         net = (np.frombuffer(self.net_log, dtype=np.float64).reshape(-1, len(self.net_columns))
                if self.net_columns else None)
+        if self.stream is not None:  # the rest to the stream: the Result reads its file
+            self.stream.write(rows.copy(), None if net is None else net.copy())
+            del rows, net
+            del self.log[:], self.net_log[:]
+            return np.empty((0, self.width)), None
         return rows, net
 
     def result(self, rows: np.ndarray, net: np.ndarray | None, *, wall_s: float, engine: dict,
@@ -151,6 +188,8 @@ class Loop:
             self.progress(1.0)
         if totals is None and self.decimated:
             totals = (self.tv_m, self.tv_s, self.n_sat)
+        if self.stream is not None:
+            rows, net = self.stream, None
         return run_result(rows, net, scenario=self.scenario, controller=self.controller, plant=self.plant,
                           wall_s=wall_s, seed=self.seed, status=self.status, message=self.message,
                           stop_signal=self.stop_signal, totals=totals if self.decimated else None, engine=engine)

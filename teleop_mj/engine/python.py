@@ -28,7 +28,7 @@ from teleop_mj.result import Result
 
 def simulate_python(scenario, controller: Controller | str, *, seed: int = 0,
                     progress: Callable[[float], None] | None = None, plant: LiftPlant | None = None,
-                    reason: str = "") -> Result:
+                    reason: str = "", stream=None) -> Result:
     """Run ``scenario`` for scenario.sim.duration with ``controller`` (an object or a controller's name) in
     Python; ``reason`` is why this engine runs it (teleop_mj.engine.simulate picks the engine)."""
     plant = plant or LiftPlant(scenario)
@@ -41,6 +41,6 @@ def simulate_python(scenario, controller: Controller | str, *, seed: int = 0,
         raise TypeError(f"controller {controller!r} lacks the attributes {', '.join(missing)} that the loop logs"
                         " (see teleop_mj.control.controller.Controller)")
     controller.reset()
-    loop = Loop(scenario, plant, controller, seed, progress=progress)
+    loop = Loop(scenario, plant, controller, seed, progress=progress, stream=stream)
     wall = loop.run()
     return loop.result(*loop.rows(), wall_s=wall, engine={"name": "python", "reason": reason})

@@ -14,7 +14,7 @@ from teleop_mj.control.controller import Measurement
 from teleop_mj.laws.operator import path_end
 from teleop_mj.laws.rig import BOUNDS, compute_delay, in_range, measured
 from teleop_mj.physics.plant import RANGE
-from teleop_mj.result import LOG_COLUMNS, Result
+from teleop_mj.result import LOG_COLUMNS, LogStream, Result
 
 NOISE_BLOCK = 4096  # control steps of sensor noise drawn at a time (memory stays flat on long runs)
 WARNING_CHECK = 100  # physics steps between looks at MuJoCo's warning counters
@@ -148,20 +148,27 @@ def channel_hint(scenario) -> str:
 def run_result(rows: np.ndarray, net: np.ndarray | None, *, scenario, controller, plant, wall_s: float, seed: int,
                status: str, message: str, stop_signal: str, totals: tuple[float, float, float] | None,
                engine: dict) -> Result:
-    """The Result of a run from its log (rows, LOG_COLUMNS [+ NEXT_COLUMNS]) and, for two sites, the network's
+    """The Result of a run from its log (rows, LOG_COLUMNS [+ NEXT_COLUMNS], or the LogStream it went to) and, for
+    two sites, the network's
     rows (controller.NETWORK_COLUMNS) with the channel's statistics. ``totals``: (sum |d tau_m|, sum |d tau_s|,
     saturated steps) over every control step, for a decimated log (None when every step is logged)."""
-    result = Result.from_log(rows, scenario=scenario, controller=controller.name, plant=plant, wall_s=wall_s,
-                             steps=plant.k, seed=seed, status=status, message=message, stop_signal=stop_signal)
+    ending = dict(scenario=scenario, controller=controller.name, plant=plant, wall_s=wall_s, steps=plant.k, seed=seed,
+                  status=status, message=message, stop_signal=stop_signal)
+    if isinstance(rows, LogStream):  # the log went to the stream's file: the Result reads it there
+        result, row0 = Result.from_stream(rows, **ending), rows.first
+        if rows.net_columns:
+            result.channel = controller.channel_stats()
+    else:
+        result, row0 = Result.from_log(rows, **ending), rows[0] if len(rows) else None
     if net is not None:
         net = net[: len(rows)]
         result.add_network({name: net[:, i].copy() for i, name in enumerate(controller.NETWORK_COLUMNS)},
                            controller.channel_stats())
-    if totals is not None and len(rows):  # none logged: metrics has no statistics to give either
+    if totals is not None and row0 is not None:  # none logged: metrics has no statistics to give either
         N = scenario.sim.steps_per_control
         n_ctrl = max(1, (plant.k + N - 1) // N)
         # the first step's |tau - 0| is not a variation: drop it as the undecimated sum does
-        first = abs(rows[0, LOG_COLUMNS.index("tau_m")]), abs(rows[0, LOG_COLUMNS.index("tau_s")])
+        first = abs(row0[LOG_COLUMNS.index("tau_m")]), abs(row0[LOG_COLUMNS.index("tau_s")])
         result.loop_stats = {"tau_m_total_variation": totals[0] - first[0],
                              "tau_s_total_variation": totals[1] - first[1], "saturated_fraction": totals[2] / n_ctrl}
     result.engine = engine
