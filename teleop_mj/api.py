@@ -5,7 +5,7 @@
     r = tm.simulate(sc, "endob", seed=0)
     r.metrics()["e_P_rms_lifted"]       # m
     r.health                            # the warnings the CLI prints (teleop_mj.health); [] for a sound run
-    r.save("runs/my-run")               # timeseries.npz + summary.json (overwrite=True: replace an earlier result)
+    r.save("runs/my-run")               # timeseries.chunks + summary.json (overwrite=True: replace an earlier result)
     tm.Result.load("runs/my-run")
 
 Units are SI throughout: times in s, positions in m, angles in rad, forces in N, torques in N m.

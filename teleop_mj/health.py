@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from teleop_mj.metrics import LIFT_THRESHOLD
+from teleop_mj.metrics import BLOCK, LIFT_THRESHOLD
 
 SATURATED_MAX = 0.05  # fraction of control steps
 SATURATION_SKIP = 0.1  # s: the start transient
@@ -56,8 +56,12 @@ def expected_lift_s(scenario) -> float | None:
 def saturated_fraction_late(result) -> float | None:
     """The fraction of logged control steps after SATURATION_SKIP at the torque limit (the saturation
     warning fires above SATURATED_MAX); None for a run that logged nothing after it."""
-    late = result.t >= SATURATION_SKIP
-    return float(np.mean(result["saturated"][late])) if late.any() else None
+    n = sat = 0.0
+    for b in result.blocks(("t", "saturated"), BLOCK):  # block by block: flat memory, exact (0/1 summed)
+        late = b["t"] >= SATURATION_SKIP
+        n += int(late.sum())
+        sat += float(np.sum(b["saturated"][late]))
+    return sat / n if n else None
 
 
 def check(result, metrics: dict) -> list[str]:
@@ -68,7 +72,6 @@ def check(result, metrics: dict) -> list[str]:
     if result.mujoco_warnings:
         names = ", ".join(f"{k} x{v}" for k, v in result.mujoco_warnings.items())
         out.append(f"MuJoCo warned ({names}): the simulation was reset or clamped somewhere")
-    t = result.t
     frac = saturated_fraction_late(result)
     if frac is not None:
         if frac > SATURATED_MAX:
@@ -77,7 +80,7 @@ def check(result, metrics: dict) -> list[str]:
                        f" control steps after t = {SATURATION_SKIP:g} s (more than {SATURATED_MAX:.0%}): the"
                        " controller did not act as designed")
     t_lift = expected_lift_s(result.scenario)
-    simulated = float(t[-1]) if t.size else 0.0
+    simulated = result.value("t", -1) if result.samples else 0.0
     if t_lift is not None and metrics.get("lifts") == 0 and simulated > t_lift + LIFT_SLACK:
         out.append(f"the body never lifted (s_e stayed below {LIFT_THRESHOLD * 1e3:g} mm), though the operator's"
                    f" path should lift it at t ~ {t_lift:.2f} s (the force scale beta lets f_e reach M_e g)")

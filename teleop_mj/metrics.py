@@ -1,4 +1,7 @@
-"""Metrics of a run (summary.json), from a Result's signals.
+"""Metrics of a run (summary.json), from a Result's signals, read BLOCK samples at a time (``Result.blocks``:
+a stored run's from its file, so memory stays flat on runs of hours). Maxima, minima, counts and fractions are
+exact whatever the blocks; a sum of squares (RMS) or of steps (total variation) is numpy's per block, the
+blocks' sums added in order: a run of at most BLOCK samples has the bits of one numpy reduction.
 
 Windows:
 * ``after_1s``: t >= 1 s (the paper's plots compare converged errors).
@@ -31,23 +34,33 @@ WINDOW_MARGIN = 0.4  # s
 TURN_EXCLUSION = 0.3  # s
 
 
-def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
-    """(lift-off, touch-down) times of every lift; touch-down None if the run ends lifted."""
-    up = s_e > LIFT_THRESHOLD
-    edges = np.flatnonzero(np.diff(up.astype(np.int8)))
-    events = [(i + 1, up[i + 1]) for i in edges]
-    if up.size and up[0]:
-        events.insert(0, (0, True))
+BLOCK = 1 << 18  # samples read at a time (26 s of the default log): a run up to this long reduces in one block
+
+
+def _edges(t: np.ndarray, up: np.ndarray, before: bool | None) -> list[tuple[float, bool]]:
+    """(time, rising) where ``up`` changes; ``before``: up at the sample before t[0] (None: t[0] is the first
+    sample, and a flag already on there counts as rising)."""
+    out = [(float(t[0]), bool(up[0]))] if up.size and (up[0] if before is None else up[0] != before) else []
+    out += [(float(t[i + 1]), bool(up[i + 1])) for i in np.flatnonzero(np.diff(up.astype(np.int8)))]
+    return out
+
+
+def _pairs(events: list[tuple[float, bool]]) -> list[tuple[float, float | None]]:
     out, start = [], None
-    for i, rising in events:
+    for at, rising in events:
         if rising:
-            start = float(t[i])
+            start = at
         elif start is not None:
-            out.append((start, float(t[i])))
+            out.append((start, at))
             start = None
     if start is not None:
         out.append((start, None))
     return out
+
+
+def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
+    """(lift-off, touch-down) times of every lift; touch-down None if the run ends lifted."""
+    return _pairs(_edges(t, s_e > LIFT_THRESHOLD, None))
 
 
 def turns(result) -> np.ndarray:
@@ -63,55 +76,196 @@ def _away_from_turns(t: np.ndarray, turns: np.ndarray) -> np.ndarray:
     return keep
 
 
-def windows(result) -> dict[str, np.ndarray]:
-    t = result.t
-    away = _away_from_turns(t, turns(result))
+def _masks(t: np.ndarray, tt: np.ndarray, events, t_last: float) -> dict[str, np.ndarray]:
+    """The windows at the samples t, given the run's lifts and its last sample's time."""
+    away = _away_from_turns(t, tt)
     lifted = np.zeros_like(t, dtype=bool)
-    for lift_off, touch_down in lifts(t, result["s_e"]):
-        end = touch_down if touch_down is not None else t[-1] + WINDOW_MARGIN
+    for lift_off, touch_down in events:
+        end = touch_down if touch_down is not None else t_last + WINDOW_MARGIN
         lifted |= (t >= lift_off + WINDOW_MARGIN) & (t <= end - WINDOW_MARGIN)
     return {"after_1s": t >= 1.0, "steady": (t >= 1.0) & away, "lifted": lifted & away}
 
 
-def _reduce(f, x: np.ndarray) -> float | None:
-    """f(x) as a float; None for a run that logged no sample (a controller that failed at its first step)."""
-    return float(f(x)) if x.size else None
+def windows(result) -> dict[str, np.ndarray]:
+    """The windows' masks over the whole run (an in-memory Result: the figures', the tests')."""
+    t = result.t
+    return _masks(t, turns(result), lifts(t, result["s_e"]), float(t[-1]) if t.size else 0.0)
 
 
-def _max_rms(x: np.ndarray, mask: np.ndarray) -> tuple[float | None, float | None]:
-    if not mask.any():
-        return None, None
-    v = np.abs(x[mask])
-    return float(v.max()), float(math.sqrt(np.mean(v * v)))
+class _MaxRms:
+    """max |x| and RMS of x over masked samples, block by block: a block's squares summed by numpy, the blocks'
+    sums in order (one block: np.mean's bits)."""
+
+    def __init__(self):
+        self.max, self.sq, self.n = -math.inf, 0.0, 0
+
+    def add(self, x: np.ndarray, mask: np.ndarray) -> None:
+        if mask.any():
+            v = np.abs(x[mask])
+            self.max = max(self.max, float(v.max()))
+            self.sq += np.add.reduce(v * v)
+            self.n += len(v)
+
+    def get(self) -> tuple[float | None, float | None]:
+        return (None, None) if not self.n else (self.max, float(math.sqrt(self.sq / self.n)))
+
+
+class _Settle:
+    """_settle block by block: the last sample of |e| >= bound before ``end``, and the time after it."""
+
+    def __init__(self, bound: float, end: float):
+        self.bound, self.end = bound, end
+        self.n = 0  # samples before end
+        self.first = self.after = None
+        self.last = -1
+        self.pending = False
+
+    def add(self, t: np.ndarray, e: np.ndarray) -> None:
+        span = t < self.end
+        m = int(span.sum())
+        if not m:
+            return
+        if self.pending:
+            self.after, self.pending = float(t[0]), False
+        if self.first is None:
+            self.first = float(t[0])
+        above = np.flatnonzero(np.abs(e[:m]) >= self.bound)  # t rises: the span is the block's first m samples
+        if above.size:
+            i = int(above[-1])
+            self.last = self.n + i
+            self.after, self.pending = (float(t[i + 1]), False) if i + 1 < len(t) else (None, True)
+        self.n += m
+
+    def get(self) -> float | None:
+        if not self.n:
+            return None
+        if self.last < 0:
+            return self.first
+        return self.after if self.last + 1 < self.n else None
 
 
 def compute(result) -> dict:
-    t = result.t
-    events = lifts(t, result["s_e"])
-    w = windows(result)
-    both = (result["contact_h"] > 0) & (result["contact_e"] > 0)
+    """The metrics of ``result``, reading its signals BLOCK samples at a time (a stored run's from its file)."""
+    first = _first_pass(result)
+    events, n = first["events"], first["n"]
+    tt = turns(result)
     m: dict = {"lift_off_s": events[0][0] if events else None, "touch_down_s": events[0][1] if events else None,
                "lifts": len(events)}
     m.update(hops(events))
-    for wname, mask in w.items():
-        m.update(_errors(result, mask, both, wname))
-    m["lifted_window_s"] = float(w["lifted"].sum() * result.sample_dt)
-    end = events[0][0] if events else turns(result)[0] - TURN_EXCLUSION
-    m["e_P_settle_s"] = _settle(t, result["e_P"], E_P_BOUND, end)
-    m["e_F_settle_s"] = _settle(t, result["e_F"], E_F_BOUND, end)
-    m["s_e_max_m"] = _reduce(np.max, result["s_e"])
-    m["f_e_max_N"] = _reduce(np.max, result["f_e"])
-    m["f_h_min_N"] = _reduce(np.min, result["f_h"])
-    for tau in ("tau_m", "tau_s"):
-        m[f"{tau}_absmax"] = _reduce(np.max, np.abs(result[tau]))
-        m[f"{tau}_total_variation"] = _reduce(lambda x: np.abs(np.diff(x)).sum(), result[tau])
-    m["saturated_fraction"] = _reduce(np.mean, result["saturated"])
+    end = events[0][0] if events else tt[0] - TURN_EXCLUSION
+    sig = ("e_P", "e_P_tip", "e_F")
+    acc = {(w, k): _MaxRms() for w in ("after_1s", "steady", "lifted") for k in (*sig, "d_P", "d_F")}
+    settle = {"e_P": _Settle(E_P_BOUND, end), "e_F": _Settle(E_F_BOUND, end)}
+    cycles = _Cycles(result, events)
+    n_lifted = 0
+    names = ("t", "s_e", "f_e", "contact_h", "contact_e", "saturated", *sig, "d_P", "d_P_hat", "d_F", "d_F_hat")
+    for b in result.blocks(names, BLOCK):
+        t = b["t"]
+        if not len(t):
+            continue
+        w = _masks(t, tt, events, first["t_last"])
+        both = (b["contact_h"] > 0) & (b["contact_e"] > 0)
+        for wname, mask in w.items():
+            for k in sig:
+                acc[wname, k].add(b[k], mask)
+            acc[wname, "d_P"].add(b["d_P_hat"] - b["d_P"], mask)
+            acc[wname, "d_F"].add(b["d_F_hat"] - b["d_F"], mask & both)
+        n_lifted += int(w["lifted"].sum())
+        for k in settle:
+            settle[k].add(t, b[k])
+        cycles.add(b, w["lifted"])
+    for wname in ("after_1s", "steady", "lifted"):
+        for k in sig:
+            m[f"{k}_max_{wname}"], m[f"{k}_rms_{wname}"] = acc[wname, k].get()
+        m[f"d_P_est_rms_{wname}"] = acc[wname, "d_P"].get()[1]
+        m[f"d_F_est_rms_{wname}"] = acc[wname, "d_F"].get()[1]
+    m["lifted_window_s"] = float(n_lifted * result.sample_dt)
+    m["e_P_settle_s"] = settle["e_P"].get()
+    m["e_F_settle_s"] = settle["e_F"].get()
+    for k in ("s_e_max_m", "f_e_max_N", "f_h_min_N", "tau_m_absmax", "tau_m_total_variation", "tau_s_absmax",
+              "tau_s_total_variation", "saturated_fraction"):
+        m[k] = first[k] if n else None
     m.update(result.loop_stats)  # every control step's, where the log is decimated
     m.update(network_metrics.compute(result))
-    m.update(unreadable(result, m))
+    m.update(unreadable(first, m))
     if result.scenario.operator.cycles > 1:
-        m["cycles"] = _per_cycle(result, w, both)
+        m["cycles"] = cycles.get()
     return m
+
+
+def _first_pass(result) -> dict:
+    """What the windows need (the lifts, the last sample's time) and the plain reductions."""
+    ev: list = []
+    up = None
+    f = {"n": 0, "t_last": 0.0, "s_e_max_m": -math.inf, "f_e_max_N": -math.inf, "f_h_min_N": math.inf,
+         "tau_m_absmax": -math.inf, "tau_s_absmax": -math.inf, "tau_m_total_variation": 0.0,
+         "tau_s_total_variation": 0.0, "sat": 0.0, "d_P_hat": False, "d_F_hat": False}
+    prev = {}
+    for b in result.blocks(("t", "s_e", "f_e", "f_h", "tau_m", "tau_s", "saturated", "d_P_hat", "d_F_hat"), BLOCK):
+        t = b["t"]
+        if not len(t):
+            continue
+        lifted = b["s_e"] > LIFT_THRESHOLD
+        ev += _edges(t, lifted, up)
+        up = bool(lifted[-1])
+        f["s_e_max_m"] = max(f["s_e_max_m"], float(np.max(b["s_e"])))
+        f["f_e_max_N"] = max(f["f_e_max_N"], float(np.max(b["f_e"])))
+        f["f_h_min_N"] = min(f["f_h_min_N"], float(np.min(b["f_h"])))
+        for tau in ("tau_m", "tau_s"):
+            x = b[tau]
+            f[f"{tau}_absmax"] = max(f[f"{tau}_absmax"], float(np.max(np.abs(x))))
+            step = np.abs(np.diff(x if tau not in prev else np.r_[prev[tau], x])).sum()
+            f[f"{tau}_total_variation"] = float(step) if tau not in prev else f[f"{tau}_total_variation"] + float(step)
+            prev[tau] = x[-1]
+        f["sat"] += float(np.sum(b["saturated"]))  # 0/1: exact in any order
+        for d in ("d_P_hat", "d_F_hat"):
+            f[d] = f[d] or bool(np.any(b[d] != 0.0))
+        f["n"] += len(t)
+        f["t_last"] = float(t[-1])
+    f["events"] = _pairs(ev)
+    f["saturated_fraction"] = f["sat"] / f["n"] if f["n"] else None
+    return f
+
+
+class _Cycles:
+    """Lift-off, touch-down, lift and lifted-window errors of each operator cycle, block by block."""
+
+    def __init__(self, result, events):
+        op = result.scenario.operator
+        self.period, self.n, self.events = 2 * op.t_turn, op.cycles, events
+        self.acc = [{"s_e": -math.inf, "f_e": -math.inf, "sat": 0.0, "count": 0,
+                     **{k: _MaxRms() for k in ("e_P", "e_P_tip", "e_F")}} for _ in range(self.n)]
+
+    def add(self, b: dict, lifted: np.ndarray) -> None:
+        t = b["t"]
+        lo, hi = int(t[0] // self.period), int(t[-1] // self.period)
+        for i in range(max(lo - 1, 0), min(hi + 1, self.n - 1) + 1):
+            span = (t >= i * self.period) & (t < (i + 1) * self.period)
+            if not span.any():
+                continue
+            a = self.acc[i]
+            a["s_e"] = max(a["s_e"], float(b["s_e"][span].max()))
+            a["f_e"] = max(a["f_e"], float(b["f_e"][span].max()))
+            a["sat"] += float(np.sum(b["saturated"][span]))
+            a["count"] += int(span.sum())
+            for k in ("e_P", "e_P_tip", "e_F"):
+                a[k].add(b[k], lifted & span)
+
+    def get(self) -> list[dict]:
+        out = []
+        for i, a in enumerate(self.acc):
+            if not a["count"]:
+                break
+            t0 = i * self.period
+            mine = [ev for ev in self.events if t0 <= ev[0] < t0 + self.period]
+            c = {"cycle": i + 1, "start_s": t0,
+                 "lift_off_s": mine[0][0] if mine else None, "touch_down_s": mine[0][1] if mine else None,
+                 "lifts": len(mine), **hops(mine),
+                 "s_e_max_m": a["s_e"], "f_e_max_N": a["f_e"], "saturated_fraction": a["sat"] / a["count"]}
+            for k in ("e_P", "e_P_tip", "e_F"):
+                c[f"{k}_max_lifted"], c[f"{k}_rms_lifted"] = a[k].get()
+            out.append(c)
+        return out
 
 
 # ---- issue 15: every hop, and n/a for what a controller cannot have (kept apart from the metrics above)
@@ -123,54 +277,11 @@ def hops(events: list[tuple[float, float | None]]) -> dict:
     return {"lift_offs_s": [e[0] for e in events], "touch_downs_s": [e[1] for e in events]}
 
 
-def unreadable(result, m: dict) -> dict:
+def unreadable(first: dict, m: dict) -> dict:
     """n/a (None) for the disturbance estimates' errors of a controller that logged no estimate (its d_hat
     is 0 throughout: baseline, the classic architectures, a user's controller without d_P_hat / d_F_hat)."""
     out = {}
     for d in ("d_P", "d_F"):
-        if not np.any(result[f"{d}_hat"] != 0.0):
+        if not first[f"{d}_hat"]:
             out.update({k: None for k in m if k.startswith(f"{d}_est_rms_")})
-    return out
-
-
-def _settle(t: np.ndarray, e: np.ndarray, bound: float, end: float) -> float | None:
-    """Settling time of the start transient: from then on |e| < bound until ``end`` (lift-off, or the
-    path's first turn); None if |e| is not below the bound at ``end``."""
-    span = t < end
-    if not span.any():
-        return None
-    above = np.flatnonzero(np.abs(e[span]) >= bound)
-    if above.size == 0:
-        return float(t[0])
-    last = above[-1]
-    return float(t[last + 1]) if last + 1 < span.sum() else None
-
-
-def _errors(result, mask: np.ndarray, both: np.ndarray, wname: str) -> dict:
-    m = {}
-    for sig in ("e_P", "e_P_tip", "e_F"):
-        m[f"{sig}_max_{wname}"], m[f"{sig}_rms_{wname}"] = _max_rms(result[sig], mask)
-    m[f"d_P_est_rms_{wname}"] = _max_rms(result["d_P_hat"] - result["d_P"], mask)[1]
-    m[f"d_F_est_rms_{wname}"] = _max_rms(result["d_F_hat"] - result["d_F"], mask & both)[1]
-    return m
-
-
-def _per_cycle(result, w: dict, both: np.ndarray) -> list[dict]:
-    """Lift-off, touch-down, lift and lifted-window errors of each operator cycle."""
-    t, period = result.t, 2 * result.scenario.operator.t_turn
-    out = []
-    for i in range(result.scenario.operator.cycles):
-        span = (t >= i * period) & (t < (i + 1) * period)
-        if not span.any():
-            break
-        t0 = i * period
-        mine = [ev for ev in lifts(t, result["s_e"]) if t0 <= ev[0] < t0 + period]
-        c = {"cycle": i + 1, "start_s": t0,
-             "lift_off_s": mine[0][0] if mine else None, "touch_down_s": mine[0][1] if mine else None,
-             "lifts": len(mine), **hops(mine),
-             "s_e_max_m": float(result["s_e"][span].max()), "f_e_max_N": float(result["f_e"][span].max()),
-             "saturated_fraction": float(result["saturated"][span].mean())}
-        for sig in ("e_P", "e_P_tip", "e_F"):
-            c[f"{sig}_max_lifted"], c[f"{sig}_rms_lifted"] = _max_rms(result[sig], w["lifted"] & span)
-        out.append(c)
     return out

@@ -121,6 +121,16 @@ class Result:
         s = self.signals
         return s.rows if isinstance(s, StoredSignals) else len(s["t"])
 
+    def value(self, name: str, i: int) -> float:
+        """Sample i of the signal ``name`` (negative: from the end), without reading the rest of a stored run."""
+        s = self.signals
+        if not isinstance(s, StoredSignals):
+            return float(s[name][i])
+        i = i + s.rows if i < 0 else i
+        if not 0 <= i < s.rows:
+            raise IndexError(f"sample {i} of {s.rows}")
+        return float(s.block((name,), i, i + 1)[name][0])
+
     def blocks(self, names, size: int = storage.CHUNK_ROWS):
         """{name: signal} over consecutive rows, ``size`` at a time from row 0 (all of them for none logged:
         one empty block): what metrics and the artifacts read, in flat memory for a stored run."""
@@ -388,7 +398,7 @@ class StoredSignals(MutableMapping):
             return self.file.read((name,))[name]
         out = np.empty(self.rows)
         for a in range(0, self.rows, self.file_rows):
-            out[a:a + self.file_rows] = self._block((name,), a, a + self.file_rows)[name]
+            out[a:a + self.file_rows] = self.block((name,), a, a + self.file_rows)[name]
         return out
 
     @property
@@ -412,11 +422,11 @@ class StoredSignals(MutableMapping):
 
     def blocks(self, names, size: int):
         for a in range(0, max(self.rows, 1), size):
-            block = self._block([k for k in names if k not in self._set], a, a + size)
+            block = self.block([k for k in names if k not in self._set], a, a + size)
             block.update({k: self._set[k][a:a + size] for k in names if k in self._set})
             yield block
 
-    def _block(self, names, a: int, b: int) -> dict[str, np.ndarray]:
+    def block(self, names, a: int, b: int) -> dict[str, np.ndarray]:
         """{name: rows a..b-1} of the signals ``names``."""
         if self._stored(names):
             return self.file.read(names, a, b)

@@ -1,4 +1,4 @@
-"""A run and a comparison as files: timeseries.npz, summary.json, comparison.{json,md}.
+"""A run and a comparison as files: timeseries.chunks, summary.json, comparison.{json,md}.
 
 The engines (teleop_mj.engine) know nothing of files; this module turns its Result into
 the folder layout the README documents.
@@ -21,7 +21,7 @@ from typing import Callable
 from teleop_mj.outputs.artifacts import NONE, Artifacts, write_compare_artifacts
 from teleop_mj.outputs.folders import Staging, write_json
 from teleop_mj.outputs.summary import summarize, versions, write_run  # noqa: F401  (teleop_mj.runner's API)
-from teleop_mj.result import Result
+from teleop_mj.result import LogStream, Result
 from teleop_mj.errors import Interrupted, ResultsNotPlaced, check_stop, request_stop, stop_requested
 from teleop_mj.engine import simulate
 
@@ -31,7 +31,8 @@ def run(scenario, controller: str, *, out: Path, force: bool, seed: int, command
     summary: dict = {}
     try:
         with Staging(out, force=force) as tmp:
-            result = simulate(scenario, controller, seed=seed, progress=progress)
+            # the log streams into the folder as the run goes: memory stays flat, a killed run keeps its chunks
+            result = simulate(scenario, controller, seed=seed, progress=progress, stream=LogStream(tmp))
             summary = write_run(tmp, result, command=command, art=art)
     except ResultsNotPlaced as exc:
         exc.summaries = {controller: summary} if summary else {}
@@ -95,7 +96,7 @@ def in_worker(job: Callable, *args):
 
 def _run(args) -> tuple[str, dict]:
     scenario, controller, seed, folder, command, art = args
-    result = simulate(scenario, controller, seed=seed)
+    result = simulate(scenario, controller, seed=seed, stream=LogStream(folder))
     return controller, write_run(Path(folder), result, command=command, art=art)
 
 

@@ -1,4 +1,4 @@
-"""A run's folder as files: timeseries.npz, summary.json (what the run was and measured), its artifacts.
+"""A run's folder as files: timeseries.chunks, summary.json (what the run was and measured), its artifacts.
 
 Below teleop_mj.result, so that ``Result.save`` writes the same folder as the command line
 (teleop_mj.runner) without importing the engines.
@@ -49,7 +49,7 @@ def summarize(result, *, command: str) -> dict:
         "dt_s": sim.dt,
         "control_dt_s": result.control_dt,
         "steps": result.steps,
-        "samples": int(len(result.t)),
+        "samples": result.samples,
         "l_m": result.l_m,
         "l_s": result.l_s,
         "s_e0": result.s_e0,
@@ -86,7 +86,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE) -> d
     interrupted (``artifacts.interrupted`` = the signal's name, ``artifacts.<name>.interrupted``)
     and is returned as usual; the caller decides the exit code.
     """
-    result.save_npz(folder / "timeseries.npz")
+    result.save_signals(folder)  # a streamed run's file is there already
     summary = summarize(result, command=command)
     summary["artifacts"] = {}
     write_json(folder / "summary.json", summary)

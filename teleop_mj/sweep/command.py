@@ -2,7 +2,7 @@
 
 DIR holds ``results.csv`` (one row per point), ``sweep.toml`` (the sweep file as first run),
 ``summary.png`` (the summary figure) and, with ``--keep``, ``runs/<point>/`` (the run folders:
-``metrics`` keeps summary.json, ``timeseries`` adds timeseries.npz, ``all`` adds figures/ and
+``metrics`` keeps summary.json, ``timeseries`` adds timeseries.chunks, ``all`` adds figures/ and
 recording.rrd). Running the same command again runs only the points missing from the table.
 """
 

@@ -138,6 +138,7 @@ def run_point(p: Point) -> dict[str, Any]:
 def _keep(p: Point, result) -> None:
     """The point's run folder, complete or absent: written beside it and renamed into place."""
     from teleop_mj.outputs.artifacts import NONE, Artifacts
+    from teleop_mj.result import SIGNALS_FILE
     from teleop_mj.runner import write_run
 
     folder = Path(p.folder)
@@ -148,7 +149,7 @@ def _keep(p: Point, result) -> None:
         art = Artifacts(figures=True, rerun=True, video=False) if p.keep == "all" else NONE
         write_run(tmp, result, command=f"{p.command}  # point {p.key}", art=art)
         if p.keep == "metrics":
-            (tmp / "timeseries.npz").unlink()
+            (tmp / SIGNALS_FILE).unlink()
         if folder.exists():  # a point run before a crash, whose row was never written
             shutil.rmtree(folder)
         os.rename(tmp, folder)
