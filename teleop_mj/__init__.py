@@ -11,7 +11,7 @@ from importlib import import_module
 
 from teleop_mj.version import __version__  # noqa: F401
 
-_API = ("Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets", "simulate")
+_API = ("Result", "Scenario", "compare", "controllers", "load", "load_scenario", "preset", "presets", "simulate")
 __all__ = list(_API)
 
 

@@ -34,6 +34,12 @@ def presets() -> dict[str, str]:
     return {name: doc for name, (doc, _) in PRESETS.items()}
 
 
+def load(folder) -> Result:
+    """A run back from its folder (``Result.load``): timeseries.chunks or an older timeseries.npz, summary.json;
+    a folder a killed run left (no summary.json) loads up to the last chunk it wrote."""
+    return Result.load(folder)
+
+
 def load_scenario(path) -> Scenario:
     """A scenario from a TOML file (``preset = "..."`` plus [section] tables) or a preset name."""
     return _load(str(path))

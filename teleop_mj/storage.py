@@ -43,22 +43,71 @@ def _codec():
     return pa.Codec("zstd", compression_level=3)
 
 
-def encode(x: np.ndarray, codec) -> bytes:
-    """The ``d3`` bytes of float64 ``x``."""
-    v = np.ascontiguousarray(x, dtype=np.float64).view(np.int64)
+def planes(v: np.ndarray) -> np.ndarray:
+    """int64 ``v`` differenced ORDER times (wrapping), as 8 byte planes (8 n bytes, plane b = byte b of each)."""
     with np.errstate(over="ignore"):
         for _ in range(ORDER):
             v = np.diff(v, prepend=np.int64(0))
-    return codec.compress(np.ascontiguousarray(v.view(np.uint8).reshape(-1, 8).T), asbytes=True)
+    return np.ascontiguousarray(v.view(np.uint8).reshape(-1, 8).T).reshape(-1)
+
+
+def unplanes(p: np.ndarray, n: int) -> np.ndarray:
+    """``planes`` undone: the int64 values."""
+    v = p.reshape(8, n).T.copy().view(np.int64).reshape(n)
+    for _ in range(ORDER):
+        np.cumsum(v, out=v)
+    return v
+
+
+try:  # the same transforms in one pass each (4x faster than numpy's passes); numpy's where numba is missing
+    import numba
+
+    @numba.njit(cache=True, boundscheck=False)
+    def _planes(v, out):
+        n = len(v)
+        d1 = d2 = d3 = np.int64(0)  # the previous value and its first two differences
+        for i in range(n):
+            x = v[i]
+            e1 = x - d1
+            e2 = e1 - d2
+            e3 = e2 - d3
+            d1, d2, d3 = x, e1, e2
+            for b in range(8):
+                out[b * n + i] = (e3 >> (8 * b)) & 0xFF
+        return out
+
+    @numba.njit(cache=True, boundscheck=False)
+    def _unplanes(p, n, out):
+        s1 = s2 = s3 = np.int64(0)
+        for i in range(n):
+            v = np.int64(0)
+            for b in range(8):
+                v |= np.int64(p[b * n + i]) << (8 * b)
+            s1 += v
+            s2 += s1
+            s3 += s2
+            out[i] = s3
+        return out
+
+    def fast_planes(v: np.ndarray) -> np.ndarray:
+        return _planes(v, np.empty(8 * len(v), dtype=np.uint8))
+
+    def fast_unplanes(p: np.ndarray, n: int) -> np.ndarray:
+        return _unplanes(p, n, np.empty(n, dtype=np.int64))
+except ImportError:  # pragma: no cover
+    fast_planes, fast_unplanes = planes, unplanes
+assert ORDER == 3  # the compiled transforms' order
+
+
+def encode(x: np.ndarray, codec) -> bytes:
+    """The ``d3`` bytes of float64 ``x``."""
+    return codec.compress(fast_planes(np.ascontiguousarray(x, dtype=np.float64).view(np.int64)), asbytes=True)
 
 
 def decode(data: bytes, n: int, codec) -> np.ndarray:
     """float64 ``x`` back from its ``d3`` bytes (n values)."""
-    raw = codec.decompress(data, decompressed_size=8 * n, asbytes=True)
-    v = np.frombuffer(raw, dtype=np.uint8).reshape(8, n).T.copy().view(np.int64).reshape(n)
-    for _ in range(ORDER):
-        np.cumsum(v, out=v)
-    return v.view(np.float64)
+    raw = codec.decompress(data, decompressed_size=8 * n)
+    return fast_unplanes(np.frombuffer(raw, dtype=np.uint8), n).view(np.float64)
 
 
 def _frame(header: dict, payload: bytes = b"") -> bytes:

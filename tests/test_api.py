@@ -49,7 +49,7 @@ def test_save_overwrites_only_an_earlier_result_and_only_when_asked(tmp_path):
     second.save(tmp_path / "run", overwrite=True)
     back = tm.Result.load(tmp_path / "run")
     assert back.controller == "baseline" and np.array_equal(back["tau_s"], second["tau_s"])
-    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["summary.json", "timeseries.chunks"]
     # a folder of the user's own files is never replaced, overwrite or not
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")

@@ -35,11 +35,11 @@ def test_run_writes_timeseries_and_summary(tmp_path, capsys):
                               *NO_ARTIFACTS)
     assert code == 0
     assert "| e_P_max_steady |" in stdout and str(out) in stdout  # 0.3 s: no lift, the steady window
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
-    ts = np.load(out / "timeseries.npz")
-    assert set(ts.files) == set(SIGNALS)
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.chunks"]
+    ts = teleop_mj.load(out).signals
+    assert set(ts) == set(SIGNALS)
     n = len(ts["t"])
-    assert n == 3000 and all(len(ts[k]) == n for k in ts.files)
+    assert n == 3000 and all(len(ts[k]) == n for k in ts)
     assert set(np.unique(ts["contact_h"])) <= {0, 1}
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "lift" and s["controller"] == "endob"
@@ -55,8 +55,8 @@ def test_run_writes_timeseries_and_summary(tmp_path, capsys):
 def test_same_command_same_arrays(tmp_path, capsys):
     for name in ("a", "b"):
         assert main(["run", "--out", str(tmp_path / name), "--seed", "3", "--set", "sensors.f_noise=0.01", *SHORT]) == 0
-    a, b = np.load(tmp_path / "a" / "timeseries.npz"), np.load(tmp_path / "b" / "timeseries.npz")
-    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    a, b = teleop_mj.load(tmp_path / "a").signals, teleop_mj.load(tmp_path / "b").signals
+    assert all(np.array_equal(a[k], b[k]) for k in a)
 
 
 def test_existing_out_is_never_overwritten_without_force(tmp_path, capsys):
@@ -73,7 +73,7 @@ def test_existing_out_is_never_overwritten_without_force(tmp_path, capsys):
     assert main(["run", "--out", str(out), "--seed", "1", *SHORT]) == 0
     first = json.loads((out / "summary.json").read_text())
     assert main(["run", "--out", str(out), "--force", "--seed", "2", *SHORT]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.chunks"]
     assert json.loads((out / "summary.json").read_text())["seed"] == 2 != first["seed"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folders left
     assert oct(out.stat().st_mode & 0o777) != oct(0o700)  # a result folder, not a private temp dir
@@ -214,7 +214,7 @@ def test_compare_writes_one_run_per_controller_and_a_table(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == ["baseline", "comparison.json", "comparison.md", "endob"]
     for c in ("endob", "baseline"):
-        assert (out / c / "summary.json").exists() and (out / c / "timeseries.npz").exists()
+        assert (out / c / "summary.json").exists() and (out / c / "timeseries.chunks").exists()
     comp = json.loads((out / "comparison.json").read_text())
     assert comp["controllers"] == ["endob", "baseline"] and set(comp["metrics"]) == {"endob", "baseline"}
     md = (out / "comparison.md").read_text()

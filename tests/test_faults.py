@@ -23,6 +23,7 @@ from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj import metrics
 from teleop_mj.engine import simulate
+from teleop_mj.result import Result
 
 LIFT = preset("lift")
 NO_ARTIFACTS = ["--no-video", "--no-rerun", "--no-figures", "--quiet"]
@@ -57,7 +58,7 @@ def test_cli_diverged_run_exits_4_and_saves_partial_results(tmp_path, capsys):
     assert err.count("\n") == 1 and "diverged at t = " in err and "partial results saved" in err
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "diverged" and s["message"] in err
-    ts = np.load(out / "timeseries.npz")
+    ts = Result.load(out).signals
     assert 0 < len(ts["t"]) == s["samples"] < 20000
 
 

@@ -49,9 +49,9 @@ def test_a_mount_point_as_out_receives_the_results(tmp_path, capsys, monkeypatch
     inode = out.stat().st_ino
     _busy_renames(monkeypatch, lambda src, dst: out.resolve() in (src, dst))
     assert main(["run", "--out", str(out), "--seed", "1", *SHORT]) == 0, capsys.readouterr().err
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.chunks"]
     assert main(["run", "--out", str(out), "--force", "--seed", "2", *SHORT]) == 0, capsys.readouterr().err
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.chunks"]
     assert json.loads((out / "summary.json").read_text())["seed"] == 2
     assert out.stat().st_ino == inode  # the folder itself was never replaced
     assert _hidden(tmp_path) == [] and _hidden(out) == []  # no lock, no staging left
@@ -68,7 +68,7 @@ def test_when_the_final_move_fails_the_results_are_kept_and_shown(tmp_path, caps
     assert line == f"teleop-mj: error: could not move the results into {out} (Device or resource busy): they are kept in {kept}"
     assert "| e_P_max_steady |" in stdout and f"results: {kept}" in stdout  # the table is still shown
     assert json.loads((kept / "summary.json").read_text())["status"] == "ok"
-    assert (kept / "timeseries.npz").exists() and not out.exists()
+    assert (kept / "timeseries.chunks").exists() and not out.exists()
     assert not (tmp_path / ".r.lock").exists()
 
 
@@ -92,9 +92,9 @@ def test_a_failed_replacement_keeps_both_the_old_and_the_new_results(tmp_path, c
     _busy_renames(monkeypatch, lambda src, dst: src.name == "summary.json" and src.parent.name.startswith(".teleop_mj.partial"))
     assert main(["run", "--out", str(out), "--force", "--seed", "2", *SHORT]) == 5
     assert json.loads((out / "summary.json").read_text())["seed"] == 1
-    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["summary.json", "timeseries.chunks"]
     [kept] = [p for p in out.iterdir() if p.name.startswith(".teleop_mj.partial-")]
-    assert json.loads((kept / "summary.json").read_text())["seed"] == 2 and (kept / "timeseries.npz").exists()
+    assert json.loads((kept / "summary.json").read_text())["seed"] == 2 and (kept / "timeseries.chunks").exists()
     assert str(kept) in capsys.readouterr().err
     # the kept results are never counted as DIR's content, nor deleted by the next --force run
     monkeypatch.undo()
@@ -185,7 +185,7 @@ def test_the_lock_goes_inside_out_when_only_out_is_writable(tmp_path, capsys, mo
         assert "is in use by another teleop-mj run" in one_line_error(capsys.readouterr().err)
     assert list(out.iterdir()) == []
     assert main(["run", "--out", str(out), *SHORT]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.chunks"]
 
 
 def test_results_not_placed_names_both_folders():

@@ -11,6 +11,7 @@ from teleop_mj.cli import main
 from teleop_mj.control.sites import LocalReading, PaperSite
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
+from teleop_mj.result import Result
 
 LIFT = preset("lift")
 
@@ -128,8 +129,8 @@ def test_tdpa_runs_on_a_plugin_that_declares_its_port(tmp_path):
     code = main(["run", "--controller", f"{f}:ported", "--out", str(out), "--no-video", "--no-rerun", "--no-figures",
                  "--set", "passivity.tdpa=true", "--set", "sim.duration=0.05", "--set", "channel.delay=0.002"])
     assert code in (0, 4)  # the halves apply no torque: what matters is that TDPA ran
-    ts = np.load(out / "timeseries.npz")
-    assert {"E_in_m", "E_out_s", "damping_m", "capped_s", "E_net"} <= set(ts.files)
+    ts = Result.load(out).signals
+    assert {"E_in_m", "E_out_s", "damping_m", "capped_s", "E_net"} <= set(ts)
     assert ts["E_in_m"][-1] > 0 or ts["E_in_s"][-1] > 0
 
 
@@ -172,6 +173,9 @@ class Fake(SimpleNamespace):
 
     def __getitem__(self, name):
         return self.signals[name]
+
+    samples = property(lambda self: len(self.t))
+    blocks = Result.blocks  # metrics reads a run block by block
 
 
 def fake_result(t, s_e):
