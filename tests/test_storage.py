@@ -95,6 +95,8 @@ CASES = (
     ("endob", "compiled", {}),
     ("endob", "python", {}),
     ("endob", "compiled", {"sim.log_every": 3, "sim.control_every": 2}),
+    ("endob", "compiled", {"sim.log_every": 2}),  # every flush holds an open decimated row
+    ("endob", "python", {"sim.log_every": 2}),
     ("ndob", "python", {"sim.log_every": 3}),
     ("pp", "compiled", {**NET, "passivity.tdpa": True}),
     ("endob-applied", "python", NET),
@@ -184,12 +186,11 @@ def test_kill_9_keeps_every_chunk_written(tmp_path):
 def test_metrics_block_by_block(monkeypatch):
     """Maxima, events, settling times, counts and per-cycle values are exact whatever the blocks; sums of
     squares differ by rounding only; one block of the whole run is numpy's reduction of the whole run."""
-    sc = tm.preset("lift").replace({**NET, "passivity.tdpa": True, "sim.duration": 4.0, "operator.cycles": 2,
-                                    "operator.t_turn": 1.0})
-    r = tm.simulate(sc, "pp", seed=0)
+    sc = tm.preset("lift").replace({**NET, "sim.duration": 9.0, "operator.cycles": 2, "operator.t_turn": 2.5})
+    r = tm.simulate(sc, "endob-applied", seed=0)
     whole = metrics.compute(r)
     t = r.t
-    assert whole["s_e_max_m"] == float(np.max(r["s_e"])) and whole["lifts"] == len(metrics.lifts(t, r["s_e"]))
+    assert whole["s_e_max_m"] == float(np.max(r["s_e"])) and whole["lifts"] == len(metrics.lifts(t, r["s_e"])) >= 2
     after = t >= 1.0
     assert whole["e_P_rms_after_1s"] == float(np.sqrt(np.mean(r["e_P"][after] ** 2)))
     assert whole["tau_m_total_variation"] == float(np.abs(np.diff(r["tau_m"])).sum())
@@ -205,3 +206,28 @@ def test_metrics_block_by_block(monkeypatch):
                    [{a: b for a, b in c.items() if "rms" not in a} for c in v]
         else:
             assert small[k] == v, k
+
+
+def _settle(t, e, bound, end):
+    """The settling time as one numpy expression over the whole run (what _Settle computes block by block)."""
+    span = t < end
+    if not span.any():
+        return None
+    above = np.flatnonzero(np.abs(e[span]) >= bound)
+    if above.size == 0:
+        return float(t[0])
+    return float(t[above[-1] + 1]) if above[-1] + 1 < span.sum() else None
+
+
+def test_the_settling_time_block_by_block_is_the_whole_runs():
+    rng = np.random.default_rng(4)
+    t = np.arange(200) * 0.01
+    for trial in range(300):
+        e = np.where(rng.random(200) < rng.choice([0.0, 0.02, 0.3]), 1.0, 0.0)
+        e[: rng.integers(0, 60)] = 1.0  # a start transient
+        end = rng.choice([0.005, 0.5, 1.234, 1.99, 5.0])
+        cuts = np.unique(np.r_[0, np.flatnonzero(e)[-1:] + 1, rng.integers(1, 200, 4), 200])  # a block ends at the last
+        s = metrics._Settle(0.5, end)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            s.add(t[a:b], e[a:b])
+        assert s.get() == _settle(t, e, 0.5, end), trial

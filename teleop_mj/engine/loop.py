@@ -153,8 +153,9 @@ class Loop:
             self.net_log.frombytes(np.ascontiguousarray(net[: len(rows)]).tobytes())
 
     def flush(self) -> None:
-        """The complete rows kept so far to the stream (an open decimated row stays until it is closed)."""
-        n = len(self.log) // self.width - (1 if self.decimated else 0)
+        """The complete rows kept so far to the stream (an open decimated row, still short of its next values,
+        stays until measure() closes it)."""
+        n = len(self.log) // self.width
         if n <= 0:
             return
         w, nw = self.width, len(self.net_columns)
