@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from teleop_mj.params import Operator
-from teleop_mj.physics.operator import Excitation, base_path, desired_path, multisine_lines, schroeder_phases
+from teleop_mj.physics.operator import (RING, TABLE_BLOCK, Excitation, base_path, desired_path, multisine_lines,
+                                        schroeder_phases)
 from teleop_mj.physics.plant import LiftPlant
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
@@ -108,11 +109,16 @@ def _slow(op, t):
 
 def test_the_table_is_the_excitation_at_each_physics_step():
     """Row k of the table both engines read is x(k dt), against the signal written out the slow way."""
-    sc = LIFT.replace({"sim.duration": 0.3, "operator.excitation": "multisine", "operator.exc_t0": 0.05,
+    sc = LIFT.replace({"sim.duration": 2.0, "operator.excitation": "multisine", "operator.exc_t0": 0.05,
                        "operator.exc_fade": 0.1, "operator.exc_f_lo": 2.0, "operator.exc_f_hi": 40.0})
     op, dt = sc.operator, sc.sim.dt
-    table = LiftPlant(sc).excitation
-    assert table.shape == (int(round(sc.sim.duration / dt)) + 1, 3)
+    blocks = LiftPlant(sc).excitation
+    n = int(round(sc.sim.duration / dt)) + 1
+    table = np.array([blocks.row(k) for k in range(n)])  # the blocks as the run reaches them
+    # the blocks hold the rows of one table of the whole run, bit for bit; a block refilled is the same
+    assert table.tobytes() == Excitation(op).table(dt, n).tobytes()
+    assert blocks.ring.shape == (RING * TABLE_BLOCK, 3) and n > RING * TABLE_BLOCK  # the ring went round
+    assert np.array(blocks.row(5)).tobytes() == table[5].tobytes()
     ks = np.arange(0, len(table), 97)
     want = np.array([_slow(op, k * dt) for k in ks])
     assert np.abs(table[ks, 0] - want).max() < 1e-15

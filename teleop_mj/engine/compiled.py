@@ -234,7 +234,7 @@ def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
     if two:
         P[K.P_PERIOD] = controller.forward.period
     P[K.P_DELAY] = sim.compute_delay
-    P[K.P_EXC] = plant.excitation is not None
+    P[K.P_EXC] = 0 if plant.excitation is None else len(plant.excitation.ring)
     return P
 
 
@@ -287,9 +287,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
     RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
-    # the plant's excitation table (teleop_mj.physics.operator), the one the Python engine reads
-    EXC = np.zeros(3) if plant.excitation is None else plant.excitation.reshape(-1)
-    assert EXC.size >= 3 * (n_steps + 1) or plant.excitation is None
+    # the plant's ring of excitation blocks (teleop_mj.physics.operator.Blocks), the one the Python engine reads
+    EXC = np.zeros(3) if plant.excitation is None else plant.excitation.ring.reshape(-1)
     arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, EXC, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
@@ -357,6 +356,8 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
                         slot = drawn % K.NOISE_SLOTS
                         noise[slot * NOISE_BLOCK:(slot + 1) * NOISE_BLOCK] = loop.sensors.block()
                         drawn += 1
+                if plant.excitation is not None:  # the blocks of steps k..end (end: the state sensed last)
+                    plant.excitation.ahead(k, end)
                 mujoco.mj_step(m, d, nstep=end - k)
                 if S[K.S_STOP] != K.STOP_NONE:
                     raise_stop()

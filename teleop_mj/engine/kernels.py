@@ -13,7 +13,7 @@ on every method (architecture), kinematics, noise and channel combination the co
 Layouts: ``P`` holds a run's constants (the laws' namedtuples as blocks of their fields, rebuilt by
 name here: ``Law(*block(P, P_LAW, N_LAW))``), ``S`` the loop's state, ``LS`` one row per control law
 (one centralised, or one per site over the channel), ``EXC`` the plant's table of the operator's
-excitation (teleop_mj.physics.operator.Excitation.table, row k at EXC[3 k:3 k + 3]); the index names below
+excitation (teleop_mj.physics.operator.Blocks, row k at EXC[3 (k % R):][:3], R = P[P_EXC]); the index names below
 say what each holds.
 ``block`` reads a block as n straight loads, which LLVM keeps in registers and drops where a field
 is unused: rebuilding the namedtuples every step then costs what reading ``P[k]`` by hand did.
@@ -69,7 +69,7 @@ P_PERIOD, P_DELAY = _P["PERIOD"], _P["DELAY"]
 # paper's sites; their states in LS[0] (master), LS[1] (slave) from LS_SITE on
 P_SITE_M, P_SITE_S = _P["SITE_M"], _P["SITE_S"]
 P_PLUGIN = _P["PLUGIN"]  # a user's compiled law: its addresses (teleop_mj.engine.plugin_kernels), else zeros
-P_EXC = _P["EXC"]  # 1: operator.excitation is on, EXC[3 k:3 k + 3] holds its (x, dx, ddx) at step k (the plant's table)
+P_EXC = _P["EXC"]  # operator.excitation on: the ring's rows R (EXC[3 (k % R):][:3] is (x, dx, ddx) at step k), else 0
 
 
 def put(P, block: str, values) -> None:
@@ -134,7 +134,7 @@ def sense(P, S, sens, EXC):
     pivot_s = plant_law.Pivot(*block(P, P_PIVOT_S, N_PIVOT))
     t = S[S_T]
     if P[P_EXC] != 0.0:
-        e = 3 * int(S[S_K])
+        e = 3 * (int(S[S_K]) % int(P[P_EXC]))
         s_r, ds_r, dds_r = operator_law.excited_path(path, t, EXC[e], EXC[e + 1], EXC[e + 2])
     else:
         s_r, ds_r, dds_r = operator_law.base_path(path, t)

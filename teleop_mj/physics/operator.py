@@ -12,11 +12,11 @@ down); the muscles supply the rest (teleop_mj.physics.plant applies it on the ha
 dds_h^r, so the feedforward of eq. (4) stays consistent: without contact the hand follows
 s_h^r + x exactly. It drives the transparency measurements (teleop_mj.analysis.transparency).
 
-Both engines read the excitation from one table, ``Excitation.table``: (x, dx, ddx) at every physics step
-k (t = k dt), built once per run by numpy before the first step (teleop_mj.physics.plant keeps it, the
-compiled engine reads the same array). Evaluated per step it cost 16 us (numpy, 30 lines) in Python and
-1.3 us compiled; the table costs ~2 us per step once (24 bytes a step: 14 MB for 60 s at 10 kHz), and
-reading it costs nothing in either engine.
+Both engines read the excitation from one table, ``Excitation.table``: (x, dx, ddx) at the physics steps
+k (t = k dt), computed by numpy TABLE_BLOCK steps at a time as the run reaches them (``Blocks``:
+teleop_mj.physics.plant keeps it, the compiled engine reads the same ring of blocks), so memory stays flat
+on a run of any length. Evaluated per step it cost 16 us (numpy, 30 lines) in Python and 1.3 us compiled;
+the table costs ~2 us per step once, and reading it costs nothing in either engine.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from teleop_mj.params import Operator
 
 PEAK_SAMPLES_PER_LINE = 64  # samples per period and line when the multisine's peak is computed
 TABLE_BLOCK = 8192  # steps of Excitation.table computed at once
+RING = 2  # blocks held at once (the compiled engine's chunk of steps spans at most two)
 
 
 # the paper's path, teleop_mj.laws.operator.base_path(op, t) (op: an Operator, or any object with its names)
@@ -164,4 +165,34 @@ class Excitation:
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         x, dx, ddx = self.at(np.array([t]))[0].tolist()
+        return x, dx, ddx
+
+
+class Blocks:
+    """``Excitation.table`` a block of TABLE_BLOCK steps at a time, in a ring of RING blocks: step k's row is
+    ``ring[k % len(ring)]`` once its block is filled (``row`` fills it for the Python engine; the compiled
+    engine calls ``ahead`` before each chunk of steps). The same rows as one table of the whole run: each block
+    is the table's, computed from its first step (k0 = a multiple of TABLE_BLOCK) as the whole table was."""
+
+    def __init__(self, excitation: Excitation, dt: float):
+        self.excitation, self.dt = excitation, dt
+        self.ring = np.zeros((RING * TABLE_BLOCK, 3))
+        self.held = [-1] * RING  # the block in each slot
+
+    def fill(self, block: int) -> None:
+        slot = block % RING
+        if self.held[slot] != block:
+            self.ring[slot * TABLE_BLOCK:(slot + 1) * TABLE_BLOCK] = self.excitation.table(
+                self.dt, TABLE_BLOCK, block * TABLE_BLOCK)
+            self.held[slot] = block
+
+    def ahead(self, k0: int, k1: int) -> None:
+        """Fill the blocks of steps k0..k1 (at most RING blocks apart)."""
+        for block in range(k0 // TABLE_BLOCK, k1 // TABLE_BLOCK + 1):
+            self.fill(block)
+
+    def row(self, k: int) -> tuple[float, float, float]:
+        """(x, dx, ddx) at step k."""
+        self.fill(k // TABLE_BLOCK)
+        x, dx, ddx = self.ring[k % len(self.ring)].tolist()
         return x, dx, ddx

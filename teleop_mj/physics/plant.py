@@ -35,7 +35,7 @@ from teleop_mj.laws.operator import Hand, base_path, excited_path
 from teleop_mj.laws.plant import LOST_BODY, LOST_HAND, LOST_NORMAL_Z
 from teleop_mj.laws.rig import BOUNDS
 from teleop_mj.physics import geometry
-from teleop_mj.physics.operator import excitation_of
+from teleop_mj.physics.operator import Blocks, excitation_of
 
 SCENE = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
 
@@ -147,10 +147,10 @@ class LiftPlant:
         self.inertia = law.Inertia(n.a_mn, n.a_mn * p.da_m, self._link_m, n.a_sn, n.a_sn * p.da_s, self._link_s)
         c, op = scenario.contact, scenario.operator
         self._operator = op
-        # operator.excitation's (x, dx, ddx) at every step of the run, read by both engines (physics.operator)
+        # operator.excitation's (x, dx, ddx), a block of steps at a time, read by both engines (physics.operator)
         self.excitation = None
         if op.excitation != "none":
-            self.excitation = excitation_of(op).table(self.dt, int(round(scenario.sim.duration / self.dt)) + 1)
+            self.excitation = Blocks(excitation_of(op), self.dt)
         self.contact = law.Contact(c.K_h, c.D_h, c.K_e, c.D_e)
         self.terms = law.Terms(p.tau_ext, n.b_mn_q, n.b_mn_dq, p.db_m, n.g_mn, p.dg_m,
                                n.b_sn_q, n.b_sn_dq, p.db_s, n.g_sn, p.dg_s)
@@ -217,7 +217,7 @@ class LiftPlant:
         if self.excitation is None:
             s_r, ds_r, dds_r = base_path(self._operator, t)
         else:
-            s_r, ds_r, dds_r = excited_path(self._operator, t, *self._excitation_row(self.k))
+            s_r, ds_r, dds_r = excited_path(self._operator, t, *self.excitation.row(self.k))
         out = law.sense(self.contact, self.geometry, self.terms, self.hand, self.pivot_m, self.pivot_s,
                         self._sensordata.tolist(), self.normal_h, self.normal_e, t, self._cos_pi_t, s_r, ds_r, dds_r)
         if out[0]:  # a lost pair: the state stays the last one sensed
@@ -225,13 +225,6 @@ class LiftPlant:
         (_, st.q_m, st.dq_m, st.q_s, st.dq_s, self.s_h, self.ds_h, self.s_e, self.ds_e, st.f_h, st.f_e,
          st.contact_h, st.contact_e, self.normal_h, self.normal_e, self.qfrc) = out
         st.t, self.s_h_ref = t, s_r
-
-    def _excitation_row(self, k: int) -> tuple[float, float, float]:
-        """The excitation at step k: the run's table, computed on past sim.duration (a Gymnasium episode)."""
-        table = self.excitation
-        row = table[k] if k < len(table) else excitation_of(self._operator).table(self.dt, 1, k)[0]
-        x, dx, ddx = row.tolist()
-        return x, dx, ddx
 
     def _lost(self, out) -> None:
         """Raise ContactLost for the pair whose normal left the vertical (teleop_mj.laws.plant.sense's ``out``),
