@@ -153,8 +153,29 @@ class Result:
 
     def sample_at(self, times) -> np.ndarray:
         """Indices of the logged samples at (the latest sample not after) the given times."""
-        idx = np.searchsorted(self.t, np.asarray(times) + 1e-12, side="right") - 1
-        return np.clip(idx, 0, len(self.t) - 1)
+        x = np.asarray(times) + 1e-12
+        if not isinstance(self.signals, StoredSignals):
+            idx = np.searchsorted(self.t, x, side="right") - 1
+        else:  # t rises: the samples not after x, counted block by block
+            idx = sum(np.searchsorted(b["t"], x, side="right") for b in self.blocks(("t",))) - 1
+        return np.clip(idx, 0, self.samples - 1)
+
+    def take(self, idx, names=None) -> "Result":
+        """A Result in memory of the samples ``idx`` (rising indices; repeats allowed) of the signals ``names``
+        (None: all), read block by block: what figures, the recording and the video draw from a long run."""
+        idx = np.asarray(idx, dtype=np.int64)
+        names = tuple(self.signals) if names is None else tuple(names)
+        if not isinstance(self.signals, StoredSignals):
+            return self.replace(signals={k: np.asarray(self.signals[k])[idx] for k in names})
+        assert not len(idx) or (np.all(np.diff(idx) >= 0) and 0 <= idx[0] and idx[-1] < self.samples)
+        out = {k: np.empty(len(idx)) for k in names}
+        size = storage.CHUNK_ROWS
+        for j, block in enumerate(self.blocks(names, size)):
+            a = j * size
+            lo, hi = np.searchsorted(idx, [a, a + size])
+            for k in names:
+                out[k][lo:hi] = block[k][idx[lo:hi] - a]
+        return self.replace(signals=out)
 
     @classmethod
     def from_log(cls, rows: np.ndarray, *, scenario, controller: str, plant, wall_s: float, steps: int,

@@ -231,3 +231,27 @@ def test_the_settling_time_block_by_block_is_the_whole_runs():
         for a, b in zip(cuts[:-1], cuts[1:]):
             s.add(t[a:b], e[a:b])
         assert s.get() == _settle(t, e, 0.5, end), trial
+
+
+def test_the_artifacts_read_a_stored_run_as_the_in_memory_one(tmp_path, monkeypatch):
+    """Events, frame samples and recording rows of a stored run (block by block) are the in-memory run's; the
+    figures' samples of a long run keep every curve's extremes."""
+    from teleop_mj.outputs import figures, recording
+
+    sc = tm.preset("lift").replace({**NET, "passivity.tdpa": True, "sim.duration": 2.0})
+    mem = simulate(sc, "pp", seed=2)
+    disk = simulate(sc, "pp", seed=2, stream=LogStream(tmp_path, chunk_rows=777))
+    monkeypatch.setattr(storage, "CHUNK_ROWS", 999)  # Result.blocks' default: blocks cross the file's chunks
+    assert recording.run_events(disk) == recording.run_events(mem) and recording.network_events(mem)
+    times = np.linspace(-0.1, 2.5, 97)
+    assert np.array_equal(disk.sample_at(times), mem.sample_at(times))
+    idx = np.r_[0, 0, 5, 998, 999, 1000, 5000, 19999]
+    part = disk.take(idx, ("t", "e_P", "rx_age_m"))
+    assert all(same_bits(part[k], mem[k][idx]) for k in ("t", "e_P", "rx_age_m")) and list(part.signals) == ["t", "e_P", "rx_age_m"]
+    monkeypatch.setattr(figures, "FULL", 1000)
+    monkeypatch.setattr(figures, "ENVELOPE_BINS", 50)
+    drawn = figures.drawable(disk)
+    assert 100 < drawn.samples < 0.5 * mem.samples
+    for k in ("e_P", "f_e", "tau_m", "d_F", "E_net"):
+        assert drawn[k].max() == mem[k].max() and drawn[k].min() == mem[k].min()
+    assert np.all(np.diff(drawn.t) > 0) and drawn.t[0] == mem.t[0] and drawn.t[-1] == mem.t[-1]

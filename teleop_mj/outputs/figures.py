@@ -305,7 +305,38 @@ def network_figure(results: dict) -> Figure | None:
     return fig
 
 
+FULL = 1 << 18  # samples (26 s of the default log) up to which a run is drawn from all of them
+
+
+def drawable(result):
+    """``result``, or for a run of more than FULL samples the samples the figures show of it (``Result.take``,
+    read block by block: flat memory): in each of 2 ENVELOPE_BINS time bins, those at the minimum and maximum
+    of every curve and at the minimum of its magnitude (the log panels' dips)."""
+    n = result.samples
+    if n <= FULL:
+        return result
+    m = max(1, n // (2 * ENVELOPE_BINS))
+    curves = [c.value for _, panels in SPECS.values() for p in panels for c in p.curves]
+    curves += [(lambda r, k=k: r[k]) for k in result.network]
+    keep = [np.array([0, n - 1])]
+    at = 0
+    for block in result.blocks(tuple(result.signals), metrics.BLOCK):
+        view = result.replace(signals=block)
+        size = len(block["t"])
+        bins = -(-size // m)
+        pad = bins * m - size
+        for value in curves:
+            y = np.nan_to_num(np.asarray(value(view), dtype=float), nan=0.0)
+            y = np.r_[y, np.full(pad, y[-1])].reshape(bins, m)  # the last bin padded with its last sample
+            rows = np.arange(bins) * m + at
+            keep += [rows + y.argmin(axis=1), rows + y.argmax(axis=1), rows + np.abs(y).argmin(axis=1)]
+        at += size
+    idx = np.unique(np.concatenate(keep))
+    return result.take(idx[idx < n])
+
+
 def _write(results: dict, folder: Path, compare: bool) -> list[Path]:
+    results = {name: drawable(r) for name, r in results.items()}
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -128,7 +128,7 @@ def write_recording(result, path: Path, *, log_hz: float = DEFAULT_LOG_HZ, spawn
     scene_stride = _stride(result.sample_dt, scene_hz, what="scene_hz")
     path = _rrd_path(path)
     wall0 = time.perf_counter()
-    idx = np.arange(0, len(result.t), stride)
+    idx = np.arange(0, result.samples, stride)
 
     model = _load_model()
     rec = _new_stream(f"{result.scenario.name} / {result.controller}")
@@ -167,7 +167,7 @@ def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAUL
     wall0 = time.perf_counter()
     names = {c: escape_entity_path_part(str(c)) for c in results}
     # the 3D scene of the first run that logged a sample (one that failed at its first step shows nothing)
-    first = next((c for c, r in results.items() if len(r.t)), next(iter(results)))
+    first = next((c for c, r in results.items() if r.samples), next(iter(results)))
     scenario = next(iter(results.values())).scenario.name
 
     model = _load_model()
@@ -180,7 +180,7 @@ def write_compare_recording(results: dict, path: Path, *, log_hz: float = DEFAUL
         _send_blueprint(rec, blueprint)
         for k, (controller, result) in enumerate(results.items()):
             stride = _stride(result.sample_dt, log_hz)
-            idx = np.arange(0, len(result.t), stride)
+            idx = np.arange(0, result.samples, stride)
             hue = _CONTROLLER_COLORS[k % len(_CONTROLLER_COLORS)]
             _log_signals(rec, result, idx, prefix=f"compare/{names[controller]}/", label=str(controller),
                          hue=hue)
@@ -447,6 +447,8 @@ def _shade(hue: tuple[int, int, int], k: int, n: int) -> tuple[int, int, int]:
 
 
 def _log_signals(rec, result, idx: np.ndarray, *, prefix: str, label: str | None = None, hue=None) -> None:
+    result = result.take(idx, ("t", *(name for names in SIGNAL_GROUPS.values() for name in names)))  # block by block
+    idx = slice(None)
     times = _time_column(result.t[idx])
     for names in SIGNAL_GROUPS.values():
         for k, name in enumerate(names):
@@ -462,13 +464,10 @@ def run_events(result) -> list[tuple[float, str, str]]:
 
     A flag already on at the first sample counts as turning on there.
     """
-    t = result.t
     events = []
     for name, (what, on, off, level) in _FLAG_EVENTS.items():
-        x = np.asarray(result[name]) > 0.5
-        prev = np.concatenate([[False], x[:-1]])
-        for i in np.flatnonzero(x != prev):
-            events.append((float(t[i]), f"{name} {on if x[i] else off} ({what})", level))
+        for at, _, up in changes(result, name, 0.5):
+            events.append((at, f"{name} {on if up else off} ({what})", level))
     m = metrics.compute(result)
     for i, (up, down) in enumerate(zip(m.get("lift_offs_s", []), m.get("touch_downs_s", [])), 1):
         hop = f" #{i}" if m["lifts"] > 1 else ""
@@ -490,14 +489,14 @@ def _log_events(rec, result, entity: str, *, label: str | None = None) -> list[t
     return events
 
 
-def _sim_span(t: np.ndarray) -> str:
+def _sim_span(result) -> str:
     # a controller that failed at its first step logged nothing
-    return f"{t[0]:.4f} to {t[-1]:.4f} s" if t.size else "no sample logged"
+    return f"{result.value('t', 0):.4f} to {result.value('t', -1):.4f} s" if result.samples else "no sample logged"
 
 
 def _info_markdown(result, events) -> str:
     lines = [f"# {result.scenario.name} / {result.controller}", "",
-             f"* sim time: {_sim_span(result.t)}, control step {result.sample_dt:g} s, seed {result.seed}",
+             f"* sim time: {_sim_span(result)}, control step {result.sample_dt:g} s, seed {result.seed}",
              f"* simulation wall time: {result.wall_s:.2f} s", "", "## Events", ""]
     lines += [f"* {ts:.4f} s: {text}" for ts, text, _ in events] or ["* none"]
     return "\n".join(lines)
@@ -506,7 +505,7 @@ def _info_markdown(result, events) -> str:
 def _compare_markdown(results: dict, first) -> str:
     lines = [f"# {next(iter(results.values())).scenario.name}: {', '.join(map(str, results))}", "",
              f"3D scene: {first}", ""]
-    lines += [f"* {c}: sim {_sim_span(r.t)}, {r.wall_s:.2f} s wall, seed {r.seed}" for c, r in results.items()]
+    lines += [f"* {c}: sim {_sim_span(r)}, {r.wall_s:.2f} s wall, seed {r.seed}" for c, r in results.items()]
     return "\n".join(lines)
 
 
@@ -589,8 +588,9 @@ def mat_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
 def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
     data = mujoco.MjData(model)
     adr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
-    idx = np.arange(0, len(result.t), stride)
-    qpos = result.qpos(idx)
+    idx = np.arange(0, result.samples, stride)
+    view = result.take(idx, ("t", "q_m", "s_h", "q_s", "s_e"))  # block by block
+    qpos = view.qpos()
 
     rec.log("scene", "ViewCoordinates", xyz=[RIGHT_HAND_Z_UP], static=True)
     mujoco.mj_kinematics(model, data)  # rest pose: poses of the static geoms
@@ -617,7 +617,7 @@ def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
         pos[k] = data.geom_xpos[moving]
         mat[k] = data.geom_xmat[moving]
     quat = mat_to_quat_xyzw(mat)
-    times = _time_column(result.t[idx])
+    times = _time_column(view.t)
     for j, g in enumerate(moving):
         rec.send_columns(f"scene/{geom_name(model, g)}", times, "Transform3D", translation=pos[:, j],
                          quaternion=quat[:, j])
@@ -653,6 +653,8 @@ def network_panels(result) -> list[tuple[str, list[str]]]:
 
 def _log_network(rec, result, idx: np.ndarray, *, prefix: str = "") -> None:
     """Every network signal of a two-site run as a scalar series under network/<name>."""
+    result = result.take(idx, ("t", *result.network))  # block by block
+    idx = slice(None)
     times = _time_column(result.t[idx])
     for name in result.network:
         entity = f"{prefix}network/{name}"
@@ -665,9 +667,9 @@ def network_events(result) -> list[tuple[float, str, str]]:
     capped at MAX_NETWORK_EVENTS (a note says how many were left out)."""
     if not result.network:
         return []
-    t, out = result.t, []
+    out = []
     for name, where in (("lost_ms", "master -> slave"), ("lost_sm", "slave -> master")):
-        runs = _runs(np.asarray(result[name]) > 0.5)
+        runs, t = _runs_of(result, name, 0.5)
         bursts = [(a, b) for a, b in runs if b - a >= LOSS_BURST]
         for a, b in bursts[:MAX_NETWORK_EVENTS]:
             out.append((float(t[a]), f"loss burst {where}: {b - a} packets in a row", "WARN"))
@@ -678,7 +680,8 @@ def network_events(result) -> list[tuple[float, str, str]]:
     for name, where in (("damping_m", "master"), ("damping_s", "slave")):
         if name not in result.signals:
             continue
-        episodes = _merged(_runs(np.asarray(result[name]) > 0), merge)
+        runs, t = _runs_of(result, name, 0.0)
+        episodes = _merged(runs, merge)
         for a, b in episodes[:MAX_NETWORK_EVENTS]:
             out.append((float(t[a]), f"passivity controller at the {where} acts for {(b - a) * result.sample_dt:.4g} s",
                         "WARN"))
@@ -686,6 +689,38 @@ def network_events(result) -> list[tuple[float, str, str]]:
             out.append((float(t[episodes[MAX_NETWORK_EVENTS][0]]), f"{len(episodes) - MAX_NETWORK_EVENTS} more episodes"
                         f" of the {where}'s passivity controller not shown", "WARN"))
     return out
+
+
+def changes(result, name: str, level: float) -> list[tuple[float, int, bool]]:
+    """(time, sample, on) where ``result[name] > level`` changes, read block by block; a flag already on at the
+    first sample turns on there."""
+    out, before, at = [], False, 0
+    for b in result.blocks(("t", name)):
+        x = np.asarray(b[name]) > level
+        if not len(x):
+            continue
+        prev = np.concatenate([[before], x[:-1]])
+        out += [(float(b["t"][i]), at + int(i), bool(x[i])) for i in np.flatnonzero(x != prev)]
+        before, at = bool(x[-1]), at + len(x)
+    return out
+
+
+class _Times:
+    """t at the samples that start or end a run (``t[i]``), looked up from the changes that found them."""
+
+    def __init__(self, result, found):
+        self.result, self.at = result, {i: at for at, i, _ in found}
+
+    def __getitem__(self, i: int) -> float:
+        return self.at[i] if i in self.at else self.result.value("t", i)
+
+
+def _runs_of(result, name: str, level: float) -> tuple[list[tuple[int, int]], _Times]:
+    """_runs of ``result[name] > level`` (block by block), and the times at their ends."""
+    found = changes(result, name, level)
+    starts = [i for _, i, up in found if up]
+    ends = [i for _, i, up in found if not up] + ([result.samples] if found and found[-1][2] else [])
+    return list(zip(starts, ends)), _Times(result, found)
 
 
 def _runs(x: np.ndarray) -> list[tuple[int, int]]:

@@ -280,6 +280,10 @@ def _font(size: int):
         return ImageFont.load_default()
 
 
+FRAME_SIGNALS = ("t", "q_m", "s_h", "q_s", "s_e", "f_h", "f_e", "e_P")  # what a frame shows
+RX_AGES = ("rx_age_m", "rx_age_s")
+
+
 def overlay_lines(label: str | None, result, idx: np.ndarray) -> list[list[str]]:
     t, f_h, f_e = (np.round(result[k][idx], 2) + 0.0 for k in ("t", "f_h", "f_e"))  # + 0.0: no "-0.00"
     e_P = result["e_P"][idx] + 0.0
@@ -375,7 +379,7 @@ class Scene:
 def _frame_times(results, fps: float) -> np.ndarray:
     # the simulated time: the scenario's duration, or less for a run that stopped early (diverged)
     # none if no run logged a sample (a controller that failed at its first step): there is nothing to show
-    shown = [r for r in results if len(r.t)]
+    shown = [r for r in results if r.samples]
     if not shown:
         return np.zeros(0)
     duration = max(min(float(r.scenario.sim.duration), r.steps * r.scenario.sim.dt) for r in shown)
@@ -386,10 +390,13 @@ def _frames(entries: list[tuple[str | None, object]], times: np.ndarray, *, came
             tile_h: int, overlay: bool, model=None, quality: str = DEFAULT_QUALITY):
     """Yield one (tile_h, n * tile_w, 3) uint8 frame per time (the same array, overwritten). The tile of a
     run that logged no sample stays dark, its overlay saying so."""
-    idx = [r.sample_at(times) if len(r.t) else None for _, r in entries]
-    qpos = [None if i is None else r.qpos(i) for (_, r), i in zip(entries, idx)]
-    lines = [[([label] if label else []) + ["no sample logged"]] * len(times) if i is None
-             else overlay_lines(label, r, i) for (label, r), i in zip(entries, idx)] if overlay else None
+    # each run's samples at the frames, read block by block (a stored run's memory stays flat)
+    shown = [r.take(r.sample_at(times), FRAME_SIGNALS + (RX_AGES if r.network else ())) if r.samples else None
+             for _, r in entries]
+    every = np.arange(len(times))
+    qpos = [None if r is None else r.qpos() for r in shown]
+    lines = [[([label] if label else []) + ["no sample logged"]] * len(times) if r is None
+             else overlay_lines(label, r, every) for (label, _), r in zip(entries, shown)] if overlay else None
     boxes = [Overlay(ls, tile_w, tile_h) for ls in lines] if overlay else None
     frame = np.zeros((tile_h, len(entries) * tile_w, 3), np.uint8)
     tiles = [frame[:, j * tile_w:(j + 1) * tile_w] for j in range(len(entries))]
