@@ -1,6 +1,6 @@
 """teleop_mj: MuJoCo simulation of a bilateral teleoperation lift robot (ENDOB + continuous TSM).
 
-The public API (teleop_mj.api): ``preset``, ``presets``, ``load_scenario``, ``controllers``,
+The public API (teleop_mj.api): ``preset``, ``presets``, ``load_scenario``, ``controllers``, ``load``,
 ``simulate``, ``compare``, ``Result``, ``Scenario``. Imported on first use, so ``import teleop_mj``
 stays light: it imports neither MuJoCo, Gymnasium, matplotlib nor dask. The Gymnasium environment
 ``teleop_mj/Lift-v0`` registers when teleop_mj.envs is imported, e.g. by

@@ -21,7 +21,7 @@ SHORT = tm.preset("lift").replace({"sim.duration": 0.3})
 def test_the_namespace_is_small_and_lazy():
     code = "import sys, teleop_mj; print('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
-    assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets",
+    assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load", "load_scenario", "preset", "presets",
                                "simulate"}
     for name in tm.__all__:
         assert getattr(tm, name).__doc__, name
