@@ -11,6 +11,7 @@ from teleop_mj import health, metrics
 from teleop_mj.cli import main
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
+from teleop_mj.result import Result
 
 LIFT = preset("lift")
 NO_ARTIFACTS = ["--no-video", "--no-rerun", "--no-figures"]
@@ -72,13 +73,15 @@ class _Result(SimpleNamespace):
     def __getitem__(self, key):
         return self.signals[key]
 
+    samples, blocks, value = Result.samples, Result.blocks, Result.value  # health reads a run block by block
+
 
 def fake(scenario, *, t_end=10.0, saturated=0.0, status="ok", warnings=None):
     """A stand-in for a Result: the signals health reads, with a chosen saturated fraction (at the end)."""
     t = np.arange(0.0, t_end, 1e-3)
     sat = (np.arange(t.size) >= t.size - round(saturated * t.size)).astype(float)
     return _Result(t=t, status=status, message="diverged at t = 1 s", scenario=scenario,
-                   mujoco_warnings=warnings or {}, signals={"saturated": sat})
+                   mujoco_warnings=warnings or {}, signals={"t": t, "saturated": sat})
 
 
 QUIET = {"lifts": 1, "e_P_rms_steady": 2e-4, "e_F_rms_steady": 2e-3}
