@@ -71,6 +71,8 @@ def turns(result) -> np.ndarray:
 
 def _away_from_turns(t: np.ndarray, turns: np.ndarray) -> np.ndarray:
     keep = np.ones_like(t, dtype=bool)
+    if t.size:  # the turns near these samples only (a run of hours has thousands of turns)
+        turns = turns[(turns > t[0] - 2 * TURN_EXCLUSION) & (turns < t[-1] + 2 * TURN_EXCLUSION)]
     for turn in turns:
         keep &= np.abs(t - turn) >= TURN_EXCLUSION
     return keep
@@ -82,6 +84,8 @@ def _masks(t: np.ndarray, tt: np.ndarray, events, t_last: float) -> dict[str, np
     lifted = np.zeros_like(t, dtype=bool)
     for lift_off, touch_down in events:
         end = touch_down if touch_down is not None else t_last + WINDOW_MARGIN
+        if t.size and (lift_off + WINDOW_MARGIN > t[-1] or end - WINDOW_MARGIN < t[0]):
+            continue  # a lift away from these samples
         lifted |= (t >= lift_off + WINDOW_MARGIN) & (t <= end - WINDOW_MARGIN)
     return {"after_1s": t >= 1.0, "steady": (t >= 1.0) & away, "lifted": lifted & away}
 

@@ -102,6 +102,13 @@ class Result:
             self._health = health.check(self, self.metrics())
         return list(self._health)
 
+    def check_health(self, metrics: dict) -> list[str]:
+        """``health`` from the run's metrics, already computed (summary.json: a long run reads its file once less)."""
+        from teleop_mj import health
+
+        self._health = health.check(self, metrics)
+        return list(self._health)
+
     @property
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warnings: the older name of ``mujoco_warnings`` (the health warnings are ``health``)."""

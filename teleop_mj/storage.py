@@ -37,9 +37,14 @@ class StorageError(ValueError):
     """A file that is not a chunked signals file (or a column it does not hold)."""
 
 
+_POOL: list = []  # the C allocator's pool: pyarrow's default (jemalloc) keeps freed chunks, and RSS grew with a run
+
+
 def _codec():
     import pyarrow as pa
 
+    if not _POOL:
+        _POOL.append(pa.system_memory_pool())
     return pa.Codec("zstd", compression_level=3)
 
 
@@ -101,12 +106,13 @@ assert ORDER == 3  # the compiled transforms' order
 
 def encode(x: np.ndarray, codec) -> bytes:
     """The ``d3`` bytes of float64 ``x``."""
-    return codec.compress(fast_planes(np.ascontiguousarray(x, dtype=np.float64).view(np.int64)), asbytes=True)
+    return codec.compress(fast_planes(np.ascontiguousarray(x, dtype=np.float64).view(np.int64)), asbytes=True,
+                          memory_pool=_POOL[0])
 
 
 def decode(data: bytes, n: int, codec) -> np.ndarray:
     """float64 ``x`` back from its ``d3`` bytes (n values)."""
-    raw = codec.decompress(data, decompressed_size=8 * n)
+    raw = codec.decompress(data, decompressed_size=8 * n, memory_pool=_POOL[0])
     return fast_unplanes(np.frombuffer(raw, dtype=np.uint8), n).view(np.float64)
 
 

@@ -59,7 +59,7 @@ def summarize(result, *, command: str) -> dict:
         "mujoco_warnings": result.mujoco_warnings,
         "channel": _channel(result),
         "metrics": m,
-        "warnings": result.health,  # teleop_mj.health, as the API's Result.health
+        "warnings": result.check_health(m),  # teleop_mj.health, as the API's Result.health
         "versions": versions(),
         "parameters": result.scenario.to_dict(),
     }
