@@ -12,7 +12,8 @@ its payload holds each column's bytes at ``offset``. Codecs (all lossless for fl
 
 * ``d3``: the float64 bits as int64, differenced three times (wrapping; cumsum three times undoes it),
   the 8 bytes of each value split into 8 planes, zstd. Smooth signals leave small differences whose high
-  bytes are zero planes: the default run's log compresses 4.7x (README, "Files and memory").
+  bytes are zero planes: the default run's log takes 0.52 MB per simulated second, 4.5x less than the
+  uncompressed signals of timeseries.npz (README, "Files and memory").
 * ``=NAME``: bit for bit the column NAME of the same chunk (tau_m_applied without a computation delay).
 
 zstd is pyarrow's (pyarrow comes with rerun-sdk); nothing here knows what the columns mean.
