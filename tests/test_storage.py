@@ -255,3 +255,18 @@ def test_the_artifacts_read_a_stored_run_as_the_in_memory_one(tmp_path, monkeypa
     for k in ("e_P", "f_e", "tau_m", "d_F", "E_net"):
         assert drawn[k].max() == mem[k].max() and drawn[k].min() == mem[k].min()
     assert np.all(np.diff(drawn.t) > 0) and drawn.t[0] == mem.t[0] and drawn.t[-1] == mem.t[-1]
+
+
+def test_the_recording_sent_piece_by_piece_is_the_same(tmp_path, monkeypatch):
+    from teleop_mj.outputs import recording
+
+    sc = tm.preset("lift").replace({**NET, "passivity.tdpa": True, "sim.duration": 0.5})
+    disk = simulate(sc, "pp", seed=2, stream=LogStream(tmp_path, chunk_rows=777))
+    recording.write_recording(disk, tmp_path / "whole.rrd", log_hz=2000.0, scene_hz=200.0)
+    monkeypatch.setattr(recording, "PIECE", 37)
+    recording.write_recording(disk, tmp_path / "pieces.rrd", log_hz=2000.0, scene_hz=200.0)
+    for prefix in ("signals/", "network/"):
+        whole, pieces = (recording.read_scalars(tmp_path / f, prefix) for f in ("whole.rrd", "pieces.rrd"))
+        assert whole.keys() == pieces.keys() and len(whole) > 5
+        for k in whole:
+            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(whole[k], pieces[k])) and len(whole[k][0]) == 1000, k

@@ -33,6 +33,7 @@ archetypes. Arrays are built from buffers: ``pa.array`` on anything would import
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
@@ -446,17 +447,32 @@ def _shade(hue: tuple[int, int, int], k: int, n: int) -> tuple[int, int, int]:
     return tuple(int(round(c * f)) for c in hue)
 
 
+PIECE = 1 << 16  # samples sent at a time: a long run's recording is built, and sent, piece by piece
+DRAIN_S = 5.0  # s the sinks get to drain between pieces
+
+
+def _pieces(result, idx: np.ndarray, names, rec=None):
+    """The samples idx of ``names`` (Result.take, in memory) PIECE at a time: memory stays flat. With ``rec``,
+    its sinks drain what was sent before the next piece (rerun queues what its writer has not written yet)."""
+    for a in range(0, len(idx), PIECE):
+        if rec is not None and a:
+            with contextlib.suppress(Exception):  # a live viewer that lags or is gone: _Sinks reports it at the end
+                bindings.flush(timeout_sec=DRAIN_S, recording=rec.native)
+        yield result.take(idx[a:a + PIECE], names)
+
+
 def _log_signals(rec, result, idx: np.ndarray, *, prefix: str, label: str | None = None, hue=None) -> None:
-    result = result.take(idx, ("t", *(name for names in SIGNAL_GROUPS.values() for name in names)))  # block by block
-    idx = slice(None)
-    times = _time_column(result.t[idx])
     for names in SIGNAL_GROUPS.values():
         for k, name in enumerate(names):
-            entity = prefix + SIGNAL_PATHS[name]
             color = _COLORS[name] if hue is None else _shade(hue, k, len(names))
-            rec.log(entity, "SeriesLines", names=f"{label} {name}" if label else name, colors=[color], widths=1.5,
-                    static=True)
-            rec.send_columns(entity, times, "Scalars", scalars=np.asarray(result[name], dtype=np.float64)[idx])
+            rec.log(prefix + SIGNAL_PATHS[name], "SeriesLines", names=f"{label} {name}" if label else name,
+                    colors=[color], widths=1.5, static=True)
+    for view in _pieces(result, idx, ("t", *(name for names in SIGNAL_GROUPS.values() for name in names)), rec):
+        times = _time_column(view.t)
+        for names in SIGNAL_GROUPS.values():
+            for name in names:
+                rec.send_columns(prefix + SIGNAL_PATHS[name], times, "Scalars",
+                                 scalars=np.asarray(view[name], dtype=np.float64))
 
 
 def run_events(result) -> list[tuple[float, str, str]]:
@@ -589,8 +605,6 @@ def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
     data = mujoco.MjData(model)
     adr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
     idx = np.arange(0, result.samples, stride)
-    view = result.take(idx, ("t", "q_m", "s_h", "q_s", "s_e"))  # block by block
-    qpos = view.qpos()
 
     rec.log("scene", "ViewCoordinates", xyz=[RIGHT_HAND_Z_UP], static=True)
     mujoco.mj_kinematics(model, data)  # rest pose: poses of the static geoms
@@ -609,18 +623,20 @@ def _log_scene(rec, model: mujoco.MjModel, result, stride: int) -> dict:
         else:
             moving.append(g)
 
-    pos = np.empty((len(idx), len(moving), 3))
-    mat = np.empty((len(idx), len(moving), 9))
-    for k, q in enumerate(qpos):
-        data.qpos[adr] = q
-        mujoco.mj_kinematics(model, data)
-        pos[k] = data.geom_xpos[moving]
-        mat[k] = data.geom_xmat[moving]
-    quat = mat_to_quat_xyzw(mat)
-    times = _time_column(view.t)
-    for j, g in enumerate(moving):
-        rec.send_columns(f"scene/{geom_name(model, g)}", times, "Transform3D", translation=pos[:, j],
-                         quaternion=quat[:, j])
+    for view in _pieces(result, idx, ("t", "q_m", "s_h", "q_s", "s_e"), rec):
+        qpos = view.qpos()
+        pos = np.empty((len(qpos), len(moving), 3))
+        mat = np.empty((len(qpos), len(moving), 9))
+        for k, q in enumerate(qpos):
+            data.qpos[adr] = q
+            mujoco.mj_kinematics(model, data)
+            pos[k] = data.geom_xpos[moving]
+            mat[k] = data.geom_xmat[moving]
+        quat = mat_to_quat_xyzw(mat)
+        times = _time_column(view.t)
+        for j, g in enumerate(moving):
+            rec.send_columns(f"scene/{geom_name(model, g)}", times, "Transform3D", translation=pos[:, j],
+                             quaternion=quat[:, j])
     return {"scene_frames": len(idx), "scene_hz": 1.0 / (stride * result.sample_dt),
             "geoms": model.ngeom - len(skipped), "moving_geoms": len(moving), "skipped_geoms": skipped}
 
@@ -653,13 +669,13 @@ def network_panels(result) -> list[tuple[str, list[str]]]:
 
 def _log_network(rec, result, idx: np.ndarray, *, prefix: str = "") -> None:
     """Every network signal of a two-site run as a scalar series under network/<name>."""
-    result = result.take(idx, ("t", *result.network))  # block by block
-    idx = slice(None)
-    times = _time_column(result.t[idx])
     for name in result.network:
-        entity = f"{prefix}network/{name}"
-        rec.log(entity, "SeriesLines", names=name, widths=1.5, static=True)
-        rec.send_columns(entity, times, "Scalars", scalars=np.asarray(result[name], dtype=np.float64)[idx])
+        rec.log(f"{prefix}network/{name}", "SeriesLines", names=name, widths=1.5, static=True)
+    for view in _pieces(result, idx, ("t", *result.network), rec):
+        times = _time_column(view.t)
+        for name in result.network:
+            rec.send_columns(f"{prefix}network/{name}", times, "Scalars",
+                             scalars=np.asarray(view[name], dtype=np.float64))
 
 
 def network_events(result) -> list[tuple[float, str, str]]:
