@@ -106,8 +106,10 @@ def _bit_identical(sc, method, seed=3):
         assert np.array_equal(getattr(pc.data, field), getattr(pp.data, field)), field
     assert np.array_equal(pc.model.dof_armature, pp.model.dof_armature)
     assert (pc.k, pc.t) == (pp.k, pp.t)
-    # not a run of zeros: the contacts closed (so did the force loop) and the torques moved
-    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0 and rp["d_F_hat"].std() >= 0
+    # not a run of zeros: the contacts closed (so did the force loop), the torques moved, and so did the force
+    # observer's estimate, where there is one (baseline has none: d_F_hat = 0 throughout)
+    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0
+    assert (rp["d_F_hat"].std() > 0) == (method != "baseline"), method
     assert_excited(rp)
     return rp
 
@@ -155,6 +157,26 @@ def test_compiled_channel_across_blocks_of_draws():
     sc = LIFT.replace({**JITTER_LOSS, "sim.duration": 0.5})
     rp = _bit_identical(sc, "endob-applied", 6)
     assert rp.channel["backward"]["sent"] > BLOCK
+
+
+@pytest.mark.parametrize("method, log_every", [("endob", 1), ("endob", 3), ("endob-applied", 3), ("pf", 1)])
+def test_a_duration_that_ends_inside_a_control_period_ends_alike_on_both_engines(method, log_every):
+    """0.2537 s at dt = 1e-4 s with a control period of 10 physics steps: 2537 physics steps, 254 control steps
+    (docs/model_notes.md, "One loop"), the last one holding its torques for the 7 physics steps left; the log
+    has ceil(254 / log_every) samples, the last at control step log_every * (samples - 1). Both engines end on
+    the same physics step, with the same last partial period's state."""
+    sc = LIFT.replace({"sim.duration": 0.2537, "sim.control_every": 10, "sim.log_every": log_every, **DELAY})
+    (rc, pc), (rp, pp) = _both(sc, method)
+    assert rp.status == rc.status == "ok"
+    _assert_identical(rc, rp)
+    for field in ("qpos", "qvel", "qacc", "sensordata", "ctrl", "qfrc_applied"):
+        assert np.array_equal(getattr(pc.data, field), getattr(pp.data, field)), field
+    n_control = 254
+    samples = -(-n_control // log_every)
+    assert pc.k == pp.k == rp.steps == 2537 and pp.t == pytest.approx(0.2537, abs=1e-12)
+    assert len(rp.t) == samples
+    assert rp.t[-1] == pytest.approx(log_every * (samples - 1) * 1e-3, abs=1e-12)
+    assert (rp["contact_h"] * rp["contact_e"]).any() and rp["tau_s"].std() > 0
 
 
 def test_a_diverged_run_stops_alike_on_both_engines():
@@ -240,8 +262,14 @@ def test_auto_picks_the_engine_that_covers_the_run_and_says_why():
 def test_summary_json_names_the_engine_and_its_compile_time():
     r = simulate(LIFT.replace({"sim.duration": 0.01}), "endob")
     s = json.loads(json.dumps(summarize(r, command="test")))
-    assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"] and s["engine"]["compile_s"] >= 0
+    assert s["engine"]["name"] == "compiled" and "covers" in s["engine"]["reason"]
+    assert s["engine"]["compile_s"] == r.engine["compile_s"] and s["engine"]["jit"] == r.engine["jit"]
+    # the first compiled run of a process compiles or loads from numba's cache, and says how long that took;
+    # a run after it finds the kernels in the process (earlier tests may have been that first run)
     assert s["engine"]["jit"] in ("compiled", "cached", "loaded")
+    assert s["engine"]["jit"] == "loaded" or s["engine"]["compile_s"] > 0
+    again = simulate(LIFT.replace({"sim.duration": 0.01}), "endob").engine
+    assert (again["jit"], again["compile_s"]) == ("loaded", 0.0)
     assert s["parameters"]["sim"]["engine"] == "auto"
 
 
