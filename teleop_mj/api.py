@@ -70,7 +70,7 @@ def simulate(scenario: Scenario, controller="endob", *, seed: int = 0, progress=
 
 
 def save(result: Result, folder, *, overwrite: bool = False) -> dict:
-    """Write ``result``'s timeseries.npz and summary.json into ``folder`` (the files ``teleop-mj run`` writes,
+    """Write ``result``'s timeseries.chunks and summary.json into ``folder`` (the files ``teleop-mj run`` writes,
     without figures); returns the summary. A folder holding files is refused (ValueError) unless
     ``overwrite=True``, and then replaced only if it holds an earlier teleop_mj result, never other files.
     Read it back with ``Result.load(folder)``."""

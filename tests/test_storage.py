@@ -123,13 +123,13 @@ def test_a_streamed_run_is_bit_for_bit_the_in_memory_run(tmp_path, monkeypatch, 
 
 
 def test_a_run_folder_loads_bit_for_bit(tmp_path):
-    """The CLI's folder (the streamed log) and Result.save's (an in-memory run's signals) load to the run."""
+    """The CLI's folder (the streamed log) and tm.save's (an in-memory run's signals) load to the run."""
     from teleop_mj import runner
 
     sc = tm.preset("lift").replace({**NET, "sim.duration": 0.5})
     mem = tm.simulate(sc, "endob-applied", seed=3)
     summary = runner.run(sc, "endob-applied", out=tmp_path / "cli", force=False, seed=3, command="test")
-    mem.save(tmp_path / "api")
+    tm.save(mem, tmp_path / "api")
     for folder in ("cli", "api"):
         back = tm.load(tmp_path / folder)
         assert sorted(p.name for p in (tmp_path / folder).iterdir()) == ["summary.json", SIGNALS_FILE]
@@ -141,7 +141,7 @@ def test_a_run_folder_loads_bit_for_bit(tmp_path):
 
 def test_an_older_timeseries_npz_folder_still_loads(tmp_path):
     r = tm.simulate(tm.preset("lift").replace({"sim.duration": 0.2}), "baseline", seed=0)
-    r.save(tmp_path / "old")
+    tm.save(r, tmp_path / "old")
     (tmp_path / "old" / SIGNALS_FILE).unlink()
     r.save_npz(tmp_path / "old" / "timeseries.npz")
     back = tm.load(tmp_path / "old")

@@ -144,7 +144,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE, star
 
 
 def save(result, folder, *, overwrite: bool = False, command: str = "teleop_mj.api") -> dict:
-    """Write ``result``'s timeseries.npz and summary.json into ``folder``; returns the summary.
+    """Write ``result``'s timeseries.chunks and summary.json into ``folder``; returns the summary.
 
     ``folder`` is created (with its parents), or may be an empty folder. A folder that holds files is
     refused (ValueError) unless ``overwrite=True``, and even then it is replaced only if it holds an
