@@ -5,7 +5,7 @@
     r = tm.simulate(sc, "endob", seed=0)
     r.metrics()["e_P_rms_lifted"]       # m
     r.health                            # the warnings the CLI prints (teleop_mj.health); [] for a sound run
-    tm.save(r, "runs/my-run")           # timeseries.npz + summary.json (overwrite=True: replace an earlier result)
+    tm.save(r, "runs/my-run")           # timeseries.chunks + summary.json (overwrite=True: replace an earlier result)
     tm.Result.load("runs/my-run")
 
 Units are SI throughout: times in s, positions in m, angles in rad, forces in N, torques in N m.
@@ -32,6 +32,12 @@ def preset(name: str) -> Scenario:
 def presets() -> dict[str, str]:
     """Preset names with one line each."""
     return {name: doc for name, (doc, _) in PRESETS.items()}
+
+
+def load(folder) -> Result:
+    """A run back from its folder (``Result.load``): timeseries.chunks or an older timeseries.npz, summary.json;
+    a folder a killed run left (no summary.json) loads up to the last chunk it wrote."""
+    return Result.load(folder)
 
 
 def load_scenario(path) -> Scenario:
@@ -64,7 +70,7 @@ def simulate(scenario: Scenario, controller="endob", *, seed: int = 0, progress=
 
 
 def save(result: Result, folder, *, overwrite: bool = False) -> dict:
-    """Write ``result``'s timeseries.npz and summary.json into ``folder`` (the files ``teleop-mj run`` writes,
+    """Write ``result``'s timeseries.chunks and summary.json into ``folder`` (the files ``teleop-mj run`` writes,
     without figures); returns the summary. A folder holding files is refused (ValueError) unless
     ``overwrite=True``, and then replaced only if it holds an earlier teleop_mj result, never other files.
     Read it back with ``Result.load(folder)``."""

@@ -21,8 +21,8 @@ SHORT = tm.preset("lift").replace({"sim.duration": 0.3})
 def test_the_namespace_is_small_and_lazy():
     code = "import sys, teleop_mj; print('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
-    assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load_scenario", "preset", "presets",
-                               "save", "simulate"}
+    assert set(tm.__all__) == {"Result", "Scenario", "compare", "controllers", "load", "load_scenario", "preset",
+                               "presets", "save", "simulate"}
     for name in tm.__all__:
         assert getattr(tm, name).__doc__, name
 
@@ -49,7 +49,7 @@ def test_save_overwrites_only_an_earlier_result_and_only_when_asked(tmp_path):
     tm.save(second, tmp_path / "run", overwrite=True)
     back = tm.Result.load(tmp_path / "run")
     assert back.controller == "baseline" and np.array_equal(back["tau_s"], second["tau_s"])
-    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["summary.json", "timeseries.chunks"]
     # a folder of the user's own files is never replaced, overwrite or not
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")

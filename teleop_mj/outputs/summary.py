@@ -1,4 +1,4 @@
-"""A run's folder as files: timeseries.npz, summary.json (what the run was and measured), its artifacts.
+"""A run's folder as files: timeseries.chunks, summary.json (what the run was and measured), its artifacts.
 
 ``save`` writes a Result into a folder the way the command line does (teleop_mj.runner), without importing
 the engines; it is handed the result (teleop_mj.result is below outputs and never imports it).
@@ -59,7 +59,7 @@ def summarize(result, *, command: str, started: float | None = None) -> dict:
         "dt_s": sim.dt,
         "control_dt_s": result.control_dt,
         "steps": result.steps,
-        "samples": int(len(result.t)),
+        "samples": result.samples,
         "l_m": result.l_m,
         "l_s": result.l_s,
         "s_e0": result.s_e0,
@@ -73,7 +73,7 @@ def summarize(result, *, command: str, started: float | None = None) -> dict:
         "channel": _channel(result),
         "metrics": m,
         "units": metrics.units(m),
-        "warnings": result.health,  # teleop_mj.health, as the API's Result.health
+        "warnings": result.check_health(m),  # teleop_mj.health, as the API's Result.health
         "versions": versions(),
         "parameters": result.scenario.to_dict(),
     }
@@ -123,7 +123,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE, star
     interrupted (``artifacts.interrupted`` = the signal's name, ``artifacts.<name>.interrupted``)
     and is returned as usual; the caller decides the exit code.
     """
-    result.save_npz(folder / "timeseries.npz")
+    result.save_signals(folder)  # a streamed run's file is there already
     summary = summarize(result, command=command, started=started)
     summary["artifacts"] = {}
     write_json(folder / "summary.json", summary)
@@ -144,7 +144,7 @@ def write_run(folder: Path, result, *, command: str, art: Artifacts = NONE, star
 
 
 def save(result, folder, *, overwrite: bool = False, command: str = "teleop_mj.api") -> dict:
-    """Write ``result``'s timeseries.npz and summary.json into ``folder``; returns the summary.
+    """Write ``result``'s timeseries.chunks and summary.json into ``folder``; returns the summary.
 
     ``folder`` is created (with its parents), or may be an empty folder. A folder that holds files is
     refused (ValueError) unless ``overwrite=True``, and even then it is replaced only if it holds an
