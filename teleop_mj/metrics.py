@@ -404,8 +404,8 @@ def delayed_blocks(result, size: int):
     names = _LATE_IN + ages
 
     def one(prev, cur, nxt):
-        parts = [x for x in (prev, cur, nxt[:1] if nxt is not None else None) if x is not None]
-        s = {k: np.concatenate([p[k] for p in parts]) for k in names}
+        head = {k: v[:1] for k, v in nxt.items()} if nxt is not None else None
+        s = {k: np.concatenate([p[k] for p in (prev, cur, head) if p is not None]) for k in names}
         z = np.zeros_like(s["t"])
         s["T_fwd"], s["T_bwd"] = (s["rx_age_s"], s["rx_age_m"]) if ages else (z, z)
         lo = len(prev["t"]) if prev is not None else 0

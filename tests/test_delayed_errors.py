@@ -91,12 +91,15 @@ def test_the_two_port_energy_counts_what_the_teleoperator_generates():
 
 
 def test_a_result_saved_without_E_2port_gets_it_derived_on_load(split_run, tmp_path):
-    from teleop_mj.result import Result
+    import teleop_mj as tm
+    from teleop_mj.result import SIGNALS_FILE, Result
 
-    split_run.save(tmp_path / "r")
+    tm.save(split_run, tmp_path / "r")
+    (tmp_path / "r" / SIGNALS_FILE).unlink()
     ts = tmp_path / "r" / "timeseries.npz"
+    split_run.save_npz(ts)
     with np.load(ts) as npz:
         old = {k: npz[k] for k in npz.files if k != "E_2port"}
-    np.savez(ts, **old)  # as saved before E_2port was a signal
+    np.savez(ts, **old)  # an older folder, saved before E_2port was a signal
     back = Result.load(tmp_path / "r")
     np.testing.assert_array_equal(back["E_2port"], split_run["E_2port"])
