@@ -48,6 +48,10 @@ class Validated:
                 if not isinstance(value, bool):
                     raise ValueError(f"{where} = {value!r}: must be true or false")
                 continue
+            if f.type == "str":
+                if not isinstance(value, str):
+                    raise ValueError(f"{where} = {value!r}: must be a string")
+                continue
             if value is None and f.metadata["check"].startswith("opt"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -293,6 +297,13 @@ class Channel(Validated):
     jitter: float = param(0.0, "s", "random extra delay per packet, uniform on [0, jitter]", ">=0")
     loss: float = param(0.0, "-", "probability that a packet is lost", "[0,1)")
     rate_hz: float = param(0.0, "Hz", "packet rate, a whole fraction of the control rate (0: the control rate)", ">=0")
+    trace: str = param("", "-", "a live session's trace.npz (teleop_mj.live): every packet's delay in whole control"
+                       " steps, or its loss, replayed instead of delay, jitter and loss (\"\": none)")
+
+    def _check(self) -> None:
+        if self.trace and (self.delay or self.back or self.jitter or self.loss):
+            raise ValueError(f"channel.trace = {self.trace!r} with channel.delay, delay_back, jitter or loss set: the"
+                             " trace gives every packet's delay and loss; set those keys to 0")
 
     @property
     def back(self) -> float:
@@ -302,7 +313,8 @@ class Channel(Validated):
     @property
     def is_wire(self) -> bool:
         """No delay, jitter or loss, a packet every control step."""
-        return self.delay == 0 and self.back == 0 and self.jitter == 0 and self.loss == 0 and self.rate_hz == 0
+        return (self.delay == 0 and self.back == 0 and self.jitter == 0 and self.loss == 0 and self.rate_hz == 0
+                and not self.trace)
 
 
 @dataclass(frozen=True)

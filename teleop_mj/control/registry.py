@@ -16,6 +16,7 @@ from teleop_mj.control import plugins
 from teleop_mj.control.architectures import ARCHITECTURES, ArchGains, make_sites
 from teleop_mj.control.controller import METHODS, make_controller
 from teleop_mj.control.sites import SPLITS, AppliedSite, PaperSite, TwoSites
+from teleop_mj.network import trace
 from teleop_mj.network.channel import Link
 
 CONTROLLERS: dict[str, str] = {**METHODS, **{n: doc for n, (_, doc) in SPLITS.items()}, **ARCHITECTURES}
@@ -40,6 +41,12 @@ def links(scenario, *, period: float, seed: int) -> tuple[Link, Link]:
     """
     ch = scenario.channel
     every = packet_every(scenario)
+    if ch.trace:  # a live session's delays and losses, packet by packet (teleop_mj.network.trace)
+        sim = scenario.sim
+        packets = -(-(-(-int(round(sim.duration / sim.dt)) // sim.steps_per_control)) // every)
+        tr = trace.for_run(ch.trace, period=period, every=every, packets=packets)
+        return (Link(delay=0.0, jitter=0.0, loss=0.0, every=every, period=period, trace=tr.forward),
+                Link(delay=0.0, jitter=0.0, loss=0.0, every=every, period=period, trace=tr.backward))
     return (Link(delay=ch.delay, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
                  rng=np.random.default_rng([seed, 1])),
             Link(delay=ch.back, jitter=ch.jitter, loss=ch.loss, every=every, period=period,

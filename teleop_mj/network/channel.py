@@ -42,14 +42,20 @@ class Link:
     (push, then pull, at every control step j = 0, 1, 2, ...)."""
 
     def __init__(self, *, delay: float, jitter: float, loss: float, every: int, period: float,
-                 rng: np.random.Generator | None = None):
+                 rng: np.random.Generator | None = None, trace: np.ndarray | None = None):
         if delay < 0 or jitter < 0 or not 0 <= loss < 1 or every < 1 or not period > 0:
             raise ValueError(f"Link(delay={delay}, jitter={jitter}, loss={loss}, every={every}, period={period}):"
                              " need delay, jitter >= 0, 0 <= loss < 1, every >= 1, period > 0")
         if (jitter > 0 or loss > 0) and rng is None:
             raise ValueError("Link with jitter or loss needs a random generator (rng)")
+        if trace is not None:  # a live session's lags (teleop_mj.network.trace): J = lag T, SPAN the largest lag
+            if delay or jitter or loss:
+                raise ValueError("Link with a trace: its packets' delays and losses are the trace's (delay, jitter,"
+                                 " loss must be 0)")
+            trace = np.asarray(trace, dtype=np.int64)
+            jitter = float(max(0, int(trace.max(initial=0)))) * period
         self.delay, self.jitter, self.loss, self.every, self.period = delay, jitter, loss, every, period
-        self.rng = rng
+        self.rng, self.trace = rng, trace
         self.reset()
 
     def steps(self, delay: float) -> int:
@@ -64,7 +70,7 @@ class Link:
     @property
     def random(self) -> bool:
         """Each packet's lag is drawn (jitter or loss); else every packet arrives after ``steps(delay)``."""
-        return self.rng is not None and (self.jitter > 0 or self.loss > 0)
+        return self.trace is not None or (self.rng is not None and (self.jitter > 0 or self.loss > 0))
 
     def reset(self, floats: int = 0) -> None:
         """No packet sent or held. ``floats``: payload floats the state itself carries (the compiled engine's
@@ -83,11 +89,17 @@ class Link:
         """Draw for every packet up to seq (whole blocks, in order; a no-op on a link without draws). Each
         block of BLOCK packets takes rng.random((BLOCK, 2)): the jitter's fraction of ``jitter``, the loss number."""
         while self._random and self._drawn <= seq:
-            u = self.rng.random((BLOCK, 2))
             at = law.draw_at(self.state, self._drawn)
             draws = np.frombuffer(self.state, dtype=np.float64)[at:at + BLOCK]
-            draws[:] = u[:, 0] * self.jitter
-            draws[u[:, 1] < self.loss] = law.LOST
+            if self.trace is not None:  # the trace's lags as J = lag T (past its end: lost)
+                lags = np.full(BLOCK, -1, dtype=np.int64)
+                part = self.trace[self._drawn:self._drawn + BLOCK]
+                lags[:len(part)] = part
+                draws[:] = np.where(lags >= 0, lags * self.period, law.LOST)
+            else:
+                u = self.rng.random((BLOCK, 2))
+                draws[:] = u[:, 0] * self.jitter
+                draws[u[:, 1] < self.loss] = law.LOST
             self._drawn += BLOCK
 
     def push(self, j: int, t: float, payload: tuple) -> None:
