@@ -141,12 +141,14 @@ def build_parser() -> argparse.ArgumentParser:
     from teleop_mj.analysis import command as transparency_command
     from teleop_mj.analysis import margin as margin_command
     from teleop_mj.analysis import tradeoff as tradeoff_command
+    from teleop_mj.live import command as site_command
     from teleop_mj.sweep import command as sweep_command
 
     transparency_command.add_parser(sub)
     margin_command.add_parser(sub)
     tradeoff_command.add_parser(sub)
     sweep_command.add_parser(sub)
+    site_command.add_parser(sub)
     return parser
 
 
@@ -297,10 +299,12 @@ def main(argv: list[str] | None = None) -> int:
         from teleop_mj.analysis import command as transparency_command
         from teleop_mj.analysis import margin as margin_command
         from teleop_mj.analysis import tradeoff as tradeoff_command
+        from teleop_mj.live import command as site_command
         from teleop_mj.sweep import command as sweep_command
 
         commands = {"run": cmd_run, "compare": cmd_compare, "transparency": transparency_command.run,
-                    "sweep": sweep_command.run, "margin": margin_command.run, "tradeoff": tradeoff_command.run}
+                    "sweep": sweep_command.run, "margin": margin_command.run, "tradeoff": tradeoff_command.run,
+                    "site": site_command.run}
         code = commands[args.command](args, argv)
         if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
             return EXIT_INTERRUPTED.get(stop_requested(), 130)

@@ -778,3 +778,46 @@ def _send_blueprint(rec: _Stream, root: dict) -> None:
     for panel in ("blueprint_panel", "selection_panel"):
         bp.log(panel, "PanelBlueprint", state=[PANEL_COLLAPSED])
     bindings.send_blueprint(bindings.memory_recording(bp.native), True, True, recording=rec.native)
+
+
+# ---------------------------------------------------------------------------------------------
+# live: signals sent while a run goes on (teleop_mj.live's sites)
+
+
+class LiveStream:
+    """Scalars streamed to a running Rerun viewer while a run goes on: one recording that several processes
+    share when they give the same ``recording_id`` (the two live sites of a session, each under its own
+    entity prefix). ``send`` queues columns (rerun's own thread sends them); ``close`` flushes."""
+
+    def __init__(self, url: str, *, name: str, recording_id: str, colors: dict[str, tuple[int, int, int]]):
+        native = bindings.new_recording(application_id=APPLICATION_ID, recording_id=recording_id,
+                                        make_default=False, make_thread_default=False, default_enabled=True,
+                                        send_properties=True, batcher_config=None)
+        self.rec, self.url, self.started = _Stream(native), url, set()
+        bindings.send_recording_name(name, recording=native)
+        try:
+            bindings.set_sinks([bindings.GrpcSink(url)], recording=native)
+        except Exception as e:
+            raise ValueError(f"invalid Rerun Viewer URL {url!r} (expected rerun+http://HOST:PORT/proxy): {e}") from e
+        self.colors = colors
+
+    def send(self, t: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+        """One sample per time ``t`` [s] of every entity in ``columns`` (entity path -> values)."""
+        times = _time_column(t)
+        for entity, values in columns.items():
+            if entity not in self.started:
+                name = entity.rsplit("/", 1)[-1]
+                self.rec.log(entity, "SeriesLines", names=entity.split("/", 1)[0] + " " + name,
+                             colors=[self.colors.get(name, (127, 127, 127))], widths=1.5, static=True)
+                self.started.add(entity)
+            self.rec.send_columns(entity, times, "Scalars", scalars=np.asarray(values, dtype=np.float64))
+
+    def close(self) -> str:
+        """Flush and disconnect; "" or why the viewer did not take everything."""
+        try:
+            bindings.flush(timeout_sec=5.0, recording=self.rec.native)
+            return ""
+        except Exception as e:
+            return f"streaming to {self.url} failed: {e}"
+        finally:
+            bindings.disconnect(recording=self.rec.native)
