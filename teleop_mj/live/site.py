@@ -204,7 +204,7 @@ def hello_info(controller: str, scenario, side: str, half, other) -> dict:
     return {"protocol": D.VERSION, "side": side, "controller": controller,
             "control_dt": sim.dt * sim.steps_per_control, "packet_every": packet_every(scenario),
             "duration": sim.duration, "payload": list(half.PAYLOAD), "expects": list(other.PAYLOAD),
-            "trace": True, "pid": os.getpid()}
+            "alpha": scenario.teleop.alpha, "beta": scenario.teleop.beta, "trace": True, "pid": os.getpid()}
 
 
 def compatible(mine: dict):
@@ -379,6 +379,7 @@ def _close(ep: Endpoint, site: LiveSite, *, reason: str, message: str, steps: in
             next_send = 0.0
         t = now()
         if ours_done() and theirs_done():
+            ep.message(D.BYE, bye)  # the last word: our statistics, whatever the peer saw before
             break
         if t > give_up or t - ep.last_heard > CLOSE_TIMEOUT:
             break
