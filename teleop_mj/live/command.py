@@ -10,6 +10,7 @@ because it failed or went silent; 130 / 143 interrupted by SIGINT / SIGTERM, her
 from __future__ import annotations
 
 import argparse
+import math
 from datetime import datetime
 from pathlib import Path
 
@@ -113,11 +114,11 @@ def report(s: dict) -> str:
         lines.append(f"  deadlines: {d['missed']} periods missed ({100 * d['missed_fraction']:.2f} %), worst"
                      f" lateness {d['worst_lateness_s'] * 1e3:.3f} ms, step cost mean {d['step_cost_mean_s'] * 1e6:.0f} us"
                      f" p99 {d['step_cost_p99_s'] * 1e6:.0f} us")
-    if rx.get("received"):
+    if rx.get("delay_mean_s") is not None:
         lines.append(f"  received: {rx['received']} of {rx['sent']} packets ({rx['lost']} lost,"
                      f" {rx['dropped_late']} late), one-way delay mean {rx['delay_mean_s'] * 1e6:.0f} us,"
                      f" p99 {rx['delay_p99_s'] * 1e6:.0f} us, jitter (std) {rx['jitter_std_s'] * 1e6:.0f} us,"
-                     f" lag {rx['lag_mean_steps']:.2f} steps mean")
+                     f" lag {rx.get('lag_mean_steps', math.nan):.2f} steps mean")
     m = s.get("metrics") or {}
     if "lifts" in m:
         lines.append(f"  body: {m['lifts']} lift(s), s_e max {m['s_e_max_m']:.4f} m")

@@ -313,7 +313,11 @@ def handshake(ep: Endpoint, hello: dict, check, *, wait_s: float, start_in: floa
         for d in ep.pop(D.HELLO):
             if peer_hello is None:
                 peer_hello = d.info()
-                check(peer_hello)
+                try:
+                    check(peer_hello)
+                except HandshakeError:
+                    ep.message(D.HELLO, hello)  # so the peer sees what we are and refuses too
+                    raise
                 ep.clock.same_host = bool(hello["boot_id"]) and peer_hello.get("boot_id") == hello["boot_id"]
                 next_send = 0.0
         if side == "master":

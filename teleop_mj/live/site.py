@@ -58,6 +58,8 @@ PEER_TIMEOUT = 2.0  # s of silence after which the peer counts as gone
 CLOSE_TIMEOUT = 5.0  # s the trace exchange waits for a peer that has stopped talking
 STREAM_EVERY = 0.05  # s of wall time between sends to a live viewer
 STREAM_HZ = 200.0  # samples per second streamed
+COLORS = {"s_h": (31, 119, 180), "s_m": (44, 160, 44), "s_s": (255, 127, 14), "s_e": (214, 39, 40),
+          "f_h": (31, 119, 180), "f_e": (255, 127, 14), "tau_m": (31, 119, 180), "tau_s": (255, 127, 14)}
 
 
 class PeerEnded(Exception):
@@ -250,44 +252,36 @@ def run_site(side: str, scenario, controller: str, *, bind: tuple[str, int], pee
     mine = hello_info(controller, scenario, side, half, other)
     ep = Endpoint(bind, peer, side)
     try:
+        site = LiveSite(half, ep, name=controller, period=period, every=every, peer_payload=tuple(other.PAYLOAD),
+                        stream=bool(connect), stream_every=max(1, int(round(1.0 / (STREAM_HZ * period)))),
+                        plant=plant, l=plant.l_m if side == "master" else plant.l_s)
+        loop = Loop(scenario, plant, site, seed)
         if on_ready is not None:
             on_ready(ep.bound)
         quieter_timers()
         start, peer_hello = handshake(ep, mine, compatible(mine), wait_s=wait_s)
-        if not quiet:
-            print(f"teleop-mj: site {side}: session {ep.session:08x} with {peer[0]}:{peer[1]} starts", file=sys.stderr,
-                  flush=True)
-        stream = None
-        stride = max(1, int(round(1.0 / (STREAM_HZ * period))))
-        if connect:
-            from teleop_mj.outputs.recording import LiveStream  # rerun only when asked
-
-            stream = LiveStream(connect, name=f"live session {ep.session:08x} ({controller})",
-                                recording_id=str(uuid.UUID(int=ep.session)),
-                                colors={"s_h": (31, 119, 180), "s_m": (44, 160, 44), "s_s": (255, 127, 14),
-                                        "s_e": (214, 39, 40), "f_h": (31, 119, 180), "f_e": (255, 127, 14)})
-        site = LiveSite(half, ep, name=controller, period=period, every=every, peer_payload=tuple(other.PAYLOAD),
-                        stream=stream is not None, stream_every=stride, plant=plant,
-                        l=plant.l_m if side == "master" else plant.l_s)
-        return _session(site, plant, scenario, start=start, seed=seed, out=out, force=force, command=command,
-                        peer_hello=peer_hello, stream=stream, bind=bind, peer=peer, quiet=quiet)
+        return _session(site, loop, scenario, start=start, seed=seed, out=out, force=force, command=command,
+                        peer_hello=peer_hello, connect=connect, bind=bind, peer=peer, quiet=quiet)
     finally:
         ep.close()
 
 
-def _session(site: LiveSite, plant: SitePlant, scenario, *, start: float, seed: int, out, force: bool, command: str,
-             peer_hello: dict, stream, bind, peer, quiet: bool) -> dict:
+def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, out, force: bool, command: str,
+             peer_hello: dict, connect, bind, peer, quiet: bool) -> dict:
     ep, side, T = site.ep, site.side, site.T
-    loop = Loop(scenario, plant, site, seed)
     n = loop.n_control
     late_start = np.full(n, np.nan)  # step start - its due time [s]
     late_done = np.full(n, np.nan)  # step end - the next step's due time [s]: > 0 is a missed deadline
     measure, step, wait = loop.measure, loop.step, ep.wait
-    stream_note, next_stream = "", 0.0
-    j = 0
-    ep.last_heard = max(ep.last_heard, now()) if math.isfinite(ep.last_heard) else now()
+    stream, stream_note, next_stream = None, "", 0.0
+    ep.last_heard = now()
     try:
-        with loop.running():
+        with loop.running():  # from here a Ctrl-C ends the session cleanly: BYE, the trace, the folder
+            if connect:
+                from teleop_mj.outputs.recording import LiveStream  # rerun only when asked
+
+                stream = LiveStream(connect, name=f"live session {ep.session:08x} ({site.name})",
+                                    recording_id=str(uuid.UUID(int=ep.session)), colors=COLORS)
             for j in range(n):
                 due = start + j * T
                 if now() < due:
@@ -297,10 +291,12 @@ def _session(site: LiveSite, plant: SitePlant, scenario, *, start: float, seed: 
                 step(j, tau_m, tau_s, site.saturated)
                 t1 = now()
                 late_start[j], late_done[j] = t0 - due, t1 - due - T
+                if j == 0 and not quiet:
+                    print(f"teleop-mj: site {side}: session {ep.session:08x} with {peer[0]}:{peer[1]} started",
+                          file=sys.stderr, flush=True)
                 if stream is not None and t1 >= next_stream and site.rows:
                     _stream(stream, site)
                     next_stream = t1 + STREAM_EVERY
-            j = n
     except PeerEnded as exc:
         loop.status, loop.message, loop.stop_signal = exc.status, str(exc), exc.signal_name
     end_wall = now()
@@ -324,10 +320,10 @@ def _session(site: LiveSite, plant: SitePlant, scenario, *, start: float, seed: 
         lags_in = ep.inbox.lags(sent_in if sent_in is not None else
                                 (max(ep.inbox.packets) + 1 if ep.inbox.packets else 0))
         lags = {incoming: lags_in, ("forward" if incoming == "backward" else "backward"): peer_lags}
-        trace_mod.save(tmp / "trace.npz", trace_mod.Trace(T, site.every, lags["forward"] if lags["forward"] is not None
-                                                          else np.zeros(0, np.int32),
-                                                          lags["backward"] if lags["backward"] is not None
-                                                          else np.zeros(0, np.int32)))
+        empty = np.zeros(0, np.int32)
+        trace_mod.save(tmp / "trace.npz", trace_mod.Trace(T, site.every, empty if lags["forward"] is None
+                                                          else lags["forward"], empty if lags["backward"] is None
+                                                          else lags["backward"]))
         _packets(tmp / "packets.npz", ep)
         summary = _summary(site, result, scenario, late_start[:steps_done], late_done[:steps_done],
                            steps=steps_done, wall=end_wall - start, seed=seed, command=command, peer_hello=peer_hello,

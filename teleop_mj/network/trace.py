@@ -51,18 +51,21 @@ def load(path: str | Path) -> Trace:
     """The trace in ``path``; a ValueError naming channel.trace when it is missing or not a trace."""
     where = f"channel.trace = {str(path)!r}"
     try:
-        with np.load(path) as npz:
-            missing = [k for k in ("version", "period", "every", "forward", "backward") if k not in npz.files]
-            if missing:
-                raise ValueError(f"{where}: not a channel trace (it lacks {', '.join(missing)}): give the trace.npz"
-                                 " a live session wrote (teleop-mj site ... --out DIR writes DIR/trace.npz)")
-            version = int(npz["version"])
-            if version != TRACE_VERSION:
-                raise ValueError(f"{where}: trace version {version}; this teleop_mj reads version {TRACE_VERSION}")
-            tr = Trace(float(npz["period"]), int(npz["every"]), npz["forward"].astype(np.int32),
-                       npz["backward"].astype(np.int32))
-    except (OSError, EOFError) as exc:
-        raise ValueError(f"{where}: cannot be read ({exc.__class__.__name__}: {exc})") from None
+        npz = np.load(path, allow_pickle=False)
+        if not hasattr(npz, "files"):
+            raise ValueError("a single array, not an npz")
+    except (OSError, EOFError, ValueError) as exc:  # missing, unreadable, not numpy's (np.load: "pickled data")
+        raise ValueError(f"{where}: cannot be read as a trace.npz ({exc.__class__.__name__}: {exc})") from None
+    with npz:
+        missing = [k for k in ("version", "period", "every", "forward", "backward") if k not in npz.files]
+        if missing:
+            raise ValueError(f"{where}: not a channel trace (it lacks {', '.join(missing)}): give the trace.npz"
+                             " a live session wrote (teleop-mj site ... --out DIR writes DIR/trace.npz)")
+        version = int(npz["version"])
+        if version != TRACE_VERSION:
+            raise ValueError(f"{where}: trace version {version}; this teleop_mj reads version {TRACE_VERSION}")
+        tr = Trace(float(npz["period"]), int(npz["every"]), npz["forward"].astype(np.int32),
+                   npz["backward"].astype(np.int32))
     for name in ("forward", "backward"):
         lags = getattr(tr, name)
         if lags.ndim != 1 or (lags.size and lags.min() < LOST):
