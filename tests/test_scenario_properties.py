@@ -86,6 +86,8 @@ ORACLE = {
     "channel.delay": ("float", NONNEG), "channel.delay_back": ("float", NONNEG), "channel.jitter": ("float", NONNEG),
     "channel.loss": ("float", lambda v: 0 <= v < 1),
     "channel.rate_hz": ("float", lambda v: v == 0 or (0 < v <= 1e4 and abs(1e4 / v - round(1e4 / v)) <= 1e-6 * 1e4 / v)),
+    # a live session's trace.npz: any path here; the file is read (and checked) when the run's links are built
+    "channel.trace": ("str", ANY),
     "passivity.tdpa": ("bool", None), "passivity.drift_comp": ("bool", None),
     # TDPA's impedance cap in m_tip / T: 0 (none) or below 2 (a larger damper flips the velocity each step)
     "passivity.a_max": ("float", lambda v: v == 0 or 0 < v < 2), "passivity.drift_tau": ("float", POS),
