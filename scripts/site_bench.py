@@ -76,6 +76,7 @@ def session(name: str, folder: Path, *, duration: float, control_dt: float) -> d
             "missed": d["missed"], "missed_fraction": d["missed_fraction"], "overran": d["overran"],
             "worst_lateness_s": d["worst_lateness_s"], "start_late_p50_s": d["start_late_p50_s"],
             "step_cost_mean_s": d["step_cost_mean_s"], "step_cost_p99_s": d["step_cost_p99_s"],
+            "cpu_per_step_s": d["cpu_per_step_s"],
             "received": rx["received"], "sent": rx["sent"], "lost": rx["lost"], "dropped_late": rx["dropped_late"],
             "delay_mean_s": rx["delay_mean_s"], "delay_p99_s": rx["delay_p99_s"], "delay_max_s": rx["delay_max_s"],
             "jitter_std_s": rx["jitter_std_s"], "read_delay_mean_s": rx["read_delay_mean_s"],
@@ -99,7 +100,8 @@ def show(r: dict) -> str:
             f"  {side:6} wall {s['wall_s']:.3f} s / sim {s['simulated_s']:.3f} s = {s['wall_over_simulated']:.3f};"
             f" missed {s['missed']} ({100 * s['missed_fraction']:.1f} %), overran {s['overran']}, worst lateness"
             f" {s['worst_lateness_s'] * 1e3:.2f} ms; step cost {s['step_cost_mean_s'] * 1e6:.0f} us mean,"
-            f" {s['step_cost_p99_s'] * 1e6:.0f} us p99; start late p50 {s['start_late_p50_s'] * 1e6:.0f} us")
+            f" {s['step_cost_p99_s'] * 1e6:.0f} us p99, CPU {s['cpu_per_step_s'] * 1e6:.0f} us/step; start late p50"
+            f" {s['start_late_p50_s'] * 1e6:.0f} us")
         lines.append(
             f"         received {s['received']}/{s['sent']} (lost {s['lost']}, late {s['dropped_late']}); delay mean"
             f" {s['delay_mean_s'] * 1e6:.1f} us, p99 {s['delay_p99_s'] * 1e6:.1f} us, max {s['delay_max_s'] * 1e6:.0f} us,"

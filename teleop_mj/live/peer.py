@@ -18,6 +18,7 @@ from sending to that step) of every packet is the session's trace (teleop_mj.net
 
 from __future__ import annotations
 
+import heapq
 import math
 import random
 import select
@@ -116,7 +117,7 @@ class Inbox:
     """Received DATA, taken by control steps under the receive law; the lags and statistics."""
 
     packets: dict = field(default_factory=dict)  # seq -> Arrival, every distinct packet received
-    pending: list = field(default_factory=list)  # arrived, not yet taken by a control step
+    pending: list = field(default_factory=list)  # a heap of (step sent, seq) arrived, not yet taken
     taken_at: dict = field(default_factory=dict)  # seq -> the control step that took it
     held: Arrival | None = None
     arrived: bool = False
@@ -129,16 +130,15 @@ class Inbox:
             self.duplicates += 1
             return
         self.packets[a.seq] = a
-        self.pending.append(a)
+        heapq.heappush(self.pending, (a.step, a.seq))
 
     def take(self, j: int) -> None:
-        """Control step j takes the packets that arrived and were sent at j or before, in the order sent."""
+        """Control step j takes the packets that arrived and were sent at j or before, in the order sent (a
+        heap: a peer running far ahead leaves many packets waiting, and a step looks only at the due ones)."""
         self.arrived = False
-        ready = [a for a in self.pending if a.step <= j]
-        if not ready:
-            return
-        self.pending = [a for a in self.pending if a.step > j]
-        for a in sorted(ready, key=lambda a: a.seq):
+        pending = self.pending
+        while pending and pending[0][0] <= j:
+            a = self.packets[heapq.heappop(pending)[1]]
             self.taken_at[a.seq] = j
             if self.held is None or a.step > self.held.step:
                 self.held, self.arrived = a, True
@@ -204,7 +204,7 @@ class Endpoint:
         self.session = 0
         self.clock = Clock()
         self.inbox = Inbox()
-        self.messages: list[tuple[float, D.Datagram]] = []  # non-DATA datagrams, in arrival order
+        self.messages: dict[int, list[D.Datagram]] = {}  # non-DATA datagrams by kind, in arrival order
         self.malformed = self.foreign = 0
         self.last_heard = math.nan  # our clock when the peer's last datagram arrived
         self.echo_wall, self.echo_at = math.nan, 0.0  # the newest peer datagram's wall_sent, our receipt
@@ -264,7 +264,7 @@ class Endpoint:
                 else:
                     self.foreign += 1
             else:
-                self.messages.append((t, d))
+                self.messages.setdefault(d.kind, []).append(d)
 
     def wait(self, until: float) -> None:
         """Read datagrams as they arrive until our clock reaches ``until``."""
@@ -280,9 +280,7 @@ class Endpoint:
 
     def pop(self, kind: int) -> list[D.Datagram]:
         """The received messages of ``kind``, removed from the queue."""
-        out = [d for _, d in self.messages if d.kind == kind]
-        self.messages = [(t, d) for t, d in self.messages if d.kind != kind]
-        return out
+        return self.messages.pop(kind, [])
 
 
 def handshake(ep: Endpoint, hello: dict, check, *, wait_s: float, start_in: float = START_IN) -> tuple[float, dict]:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import time
 import uuid
 
 import numpy as np
@@ -231,7 +232,7 @@ def compatible(mine: dict):
                             " (channel.rate_hz)")
         if list(peer.get("payload", ())) != mine["expects"]:
             problems.append(f"its payload is {peer.get('payload')}, the {mine['controller']} {side} expects"
-                            f" {mine['expects']} (passivity.tdpa adds E_in)")
+                            f" {mine['expects']}")
         if problems:
             raise HandshakeError(f"the peer cannot run this session with this {side} site: " + "; ".join(problems))
 
@@ -275,6 +276,7 @@ def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, o
     measure, step, wait = loop.measure, loop.step, ep.wait
     stream, stream_note, next_stream = None, "", 0.0
     ep.last_heard = now()
+    cpu0 = time.process_time()
     try:
         with loop.running():  # from here a Ctrl-C ends the session cleanly: BYE, the trace, the folder
             if connect:
@@ -300,6 +302,7 @@ def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, o
     except PeerEnded as exc:
         loop.status, loop.message, loop.stop_signal = exc.status, str(exc), exc.signal_name
     end_wall = now()
+    cpu = time.process_time() - cpu0  # this process's CPU time: the steps' cost without the time it waited for a CPU
     steps_done = int(np.count_nonzero(np.isfinite(late_done)))
     if stream is not None:
         if site.rows:
@@ -328,6 +331,7 @@ def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, o
         summary = _summary(site, result, scenario, late_start[:steps_done], late_done[:steps_done],
                            steps=steps_done, wall=end_wall - start, seed=seed, command=command, peer_hello=peer_hello,
                            bind=bind, peer=peer, peer_stats=peer_stats, lags=lags, stream_note=stream_note)
+        summary["deadlines"]["cpu_per_step_s"] = cpu / steps_done if steps_done else None
         write_json(tmp / "summary.json", summary)
     return summary
 
