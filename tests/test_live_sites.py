@@ -315,3 +315,81 @@ def test_a_site_refuses_bad_input_in_one_line(tmp_path, capsys, args, says):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
     assert not (tmp_path / "m").exists()
+
+
+# ----------------------------------------------------------------------------------------- the live viewer
+
+RERUN_SERVER = ROOT / "scripts" / "rerun_server.py"
+
+
+@pytest.fixture
+def viewer(request, tmp_path):
+    """(URL, file it saves to) of a Rerun gRPC server on 127.0.0.1 (scripts/rerun_server.py), always stopped."""
+    saved = tmp_path / "received.rrd"
+    proc = subprocess.Popen([sys.executable, str(RERUN_SERVER), "--save", str(saved), "--timeout", "300"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+    def stop():
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            try:
+                os.killpg(proc.pid, sig)
+                proc.wait(timeout=5)
+                break
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                continue
+        proc.stdout.close()
+        proc.stderr.close()
+
+    request.addfinalizer(stop)
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    assert sel.select(60), "the Rerun server printed no URL"
+    url = proc.stdout.readline().strip()
+    assert url.startswith("rerun+http://127.0.0.1:"), url
+    return url, saved
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_both_sites_stream_to_one_live_viewer(tmp_path, viewer):
+    from teleop_mj.outputs.recording import read_scalars
+
+    url, saved = viewer
+    pm, ps = _free_ports(2)
+    args = ["--controller", "pp", "--duration", SESSION_S, *FAST, "--connect", url]
+    slave = _site("slave", ps, pm, tmp_path / "slave", *args)
+    master = _site("master", pm, ps, tmp_path / "master", *args)
+    (rm, _, em), (rs, _, es) = _finish(master, slave)
+    assert rm == 0 and rs == 0, (em, es)
+    for side in ("master", "slave"):
+        assert "viewer_error" not in _summary(tmp_path / side)
+    want = {"master/position/s_m", "master/force/f_h", "master/received/f_c", "slave/position/s_e",
+            "slave/force/f_e", "slave/received/s_m"}
+    got: dict = {}
+
+    def arrived():
+        nonlocal got
+        try:
+            got = read_scalars(saved, prefix="") if saved.exists() else {}
+        except (ValueError, RuntimeError):  # only the file's header yet
+            got = {}
+        return want <= set(got) and all(len(got[k][0]) == 60 for k in want)
+
+    _wait_for(arrived, f"both sites' signals at the viewer (got {sorted(got)})", timeout=60)
+    t = got["slave/position/s_e"][0]
+    assert np.allclose(np.diff(t), 5e-3) and t[0] == 0.0  # 200 samples per second of session time
+
+
+def test_a_site_plant_holds_the_other_side_at_rest_and_simulates_its_own():
+    from teleop_mj.live.site import SitePlant
+    from teleop_mj.physics.plant import LiftPlant
+    from teleop_mj.scenario import preset
+
+    sc = preset("lift").replace({"sim.duration": 0.2})
+    site, full = SitePlant(sc, "master"), LiftPlant(sc)
+    rest = site.data.qpos[2:4].copy()
+    for k in range(2000):  # the slave lever with no torque would fall: held, it stays
+        site.advance(3.0, 0.0)
+        full.advance(3.0, 0.0)
+    assert np.array_equal(site.data.qpos[2:4], rest) and not site.data.qvel[2:4].any()
+    assert abs(full.data.qpos[2] - rest[0]) > 1e-4
+    assert np.array_equal(site.data.qpos[:2], full.data.qpos[:2])  # the master side: bit for bit
