@@ -42,13 +42,13 @@ def free_ports(n: int) -> list[int]:
     return ports
 
 
-def session(name: str, folder: Path, *, duration: float, control_dt: float) -> dict:
+def session(name: str, folder: Path, *, duration: float, control_dt: float, realtime: bool = False) -> dict:
     from teleop_mj.live.replay import compare, replay
 
     controller, extra = CONFIGS[name]
     pm, ps = free_ports(2)
     common = ["--controller", controller, "--duration", str(duration), "--set", f"sim.control_dt={control_dt}",
-              "--quiet", "--force", *extra]
+              "--quiet", "--force", *extra, *(["--realtime"] if realtime else [])]
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
     def site(side, me, peer):
@@ -63,6 +63,7 @@ def session(name: str, folder: Path, *, duration: float, control_dt: float) -> d
         _, err = p.communicate()
         codes[side] = (p.returncode, err.strip())
     out = {"config": name, "controller": controller, "duration_s": duration, "control_dt_s": control_dt,
+           "realtime": realtime,
            "load_1min_before": load0, "load_1min_after": os.getloadavg()[0], "exit": {k: v[0] for k, v in codes.items()}}
     if any(c for c, _ in codes.values()):
         out["errors"] = {k: v[1] for k, v in codes.items() if v[0]}
@@ -84,6 +85,8 @@ def session(name: str, folder: Path, *, duration: float, control_dt: float) -> d
             "load_1min": s["load_average_1min"], "clock_offset_estimate_s": s["clock"]["offset_estimate_s"],
             "replay_max_abs_diff": max(compare(result, folder / side, side).values()),
             "replay_signals": len(compare(result, folder / side, side)),
+            "replay_differing": sorted(k for k, v in compare(result, folder / side, side).items() if v),
+            "replay_max_rel_diff": max(compare(result, folder / side, side, relative=True).values()),
         }
     out["slave_metrics"] = ss["metrics"]
     out["offline_lifts"] = result.metrics()["lifts"]
@@ -91,7 +94,8 @@ def session(name: str, folder: Path, *, duration: float, control_dt: float) -> d
 
 
 def show(r: dict) -> str:
-    lines = [f"{r['config']}: {r['duration_s']:g} s at {r['control_dt_s'] * 1e3:g} ms, exit {r['exit']},"
+    lines = [f"{r['config']}: {r['duration_s']:g} s at {r['control_dt_s'] * 1e3:g} ms"
+             f"{' (SCHED_FIFO)' if r['realtime'] else ''}, exit {r['exit']},"
              f" load {r['load_1min_before']:.2f} -> {r['load_1min_after']:.2f}"]
     if "errors" in r:
         return "\n".join(lines + [f"  {k}: {v}" for k, v in r["errors"].items()])
@@ -107,7 +111,10 @@ def show(r: dict) -> str:
             f" {s['delay_mean_s'] * 1e6:.1f} us, p99 {s['delay_p99_s'] * 1e6:.1f} us, max {s['delay_max_s'] * 1e6:.0f} us,"
             f" jitter {s['jitter_std_s'] * 1e6:.1f} us; read {s['read_delay_mean_s'] * 1e6:.0f} us; lag"
             f" {s['lag_mean_steps']:.2f} mean, {s['lag_max_steps']} max steps; replay max |diff|"
-            f" {s['replay_max_abs_diff']:.3g} over {s['replay_signals']} signals")
+            f" {s['replay_max_abs_diff']:.3g} (relative to the signal's range {s['replay_max_rel_diff']:.2g}) over"
+            f" {s['replay_signals']} signals, {len(s['replay_differing'])} differ"
+            + (f" ({', '.join(s['replay_differing'][:4])}{', ...' if len(s['replay_differing']) > 4 else ''})"
+               if s['replay_differing'] else ""))
     m = r["slave_metrics"]
     lines.append(f"  body: {m['lifts']} lift(s), s_e max {m['s_e_max_m']:.4f} m (offline replay: {r['offline_lifts']})")
     return "\n".join(lines)
@@ -118,6 +125,7 @@ def main(argv=None) -> int:
     p.add_argument("--configs", default="endob-applied,pp+tdpa", help=f"comma-separated, of {', '.join(CONFIGS)}")
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--control-dt", type=float, default=1e-3, help="sim.control_dt of both sites [s] (default 1e-3)")
+    p.add_argument("--realtime", action="store_true", help="both sites under SCHED_FIFO (teleop-mj site --realtime)")
     p.add_argument("--keep", type=Path, help="keep the site folders here")
     p.add_argument("--json", type=Path, help="write the results here")
     args = p.parse_args(argv)
@@ -126,7 +134,7 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             folder = (args.keep / name) if args.keep else Path(tmp)
             t0 = time.perf_counter()
-            r = session(name, folder, duration=args.duration, control_dt=args.control_dt)
+            r = session(name, folder, duration=args.duration, control_dt=args.control_dt, realtime=args.realtime)
             r["bench_wall_s"] = time.perf_counter() - t0
         print(show(r), flush=True)
         results.append(r)

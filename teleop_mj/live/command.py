@@ -57,6 +57,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="how long to wait for the peer's handshake (default 30 s)")
     p.add_argument("--connect", metavar="URL", help="stream this site's signals live to a running Rerun viewer"
                    " (both sites to the same URL: one recording, master/ and slave/)")
+    p.add_argument("--realtime", action="store_true", help="run under SCHED_FIFO priority 10 (Linux; needs root or"
+                   " CAP_SYS_NICE): the site then gets a CPU the moment a step is due, as a lab's control PC would")
     p.add_argument("--quiet", action="store_true", help="no report on stdout")
     return p
 
@@ -88,6 +90,8 @@ def run(args, argv) -> int:
     peer = peer_mod.address(args.peer, "--peer")
     out = args.out or Path("runs") / f"site-{args.side}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     check_out(out, force=args.force)
+    if args.realtime:
+        realtime()
     command = "teleop-mj " + " ".join(shlex.quote(a) for a in argv)
     s = site_mod.run_site(args.side, sc, args.controller, bind=bind, peer=peer, out=out, force=args.force,
                           seed=args.seed, command=command, wait_s=args.wait, connect=args.connect, quiet=args.quiet)
@@ -102,6 +106,20 @@ def run(args, argv) -> int:
     if s["status"] == "interrupted":
         return EXIT_INTERRUPTED.get(s["stop_signal"], 130)
     return EXIT_DIVERGED
+
+
+REALTIME_PRIORITY = 10
+
+
+def realtime() -> None:
+    """SCHED_FIFO for this process (Linux's real-time throttling still leaves 5 % of each second to the rest)."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+    except (AttributeError, OSError) as exc:
+        raise ValueError(f"--realtime: cannot run under SCHED_FIFO ({getattr(exc, 'strerror', None) or exc}): it needs"
+                         " Linux and root, CAP_SYS_NICE or an rtprio limit (ulimit -r); leave --realtime out") from None
 
 
 def report(s: dict) -> str:

@@ -34,8 +34,9 @@ def replay(master: Path, slave: Path, *, engine: str = "auto"):
     return simulate(sc, sm["controller"], seed=sm["seed"]), sm, ss
 
 
-def compare(result, folder: Path, side: str) -> dict[str, float]:
-    """{signal: max |site's - offline|} over the samples both hold, for every signal both have."""
+def compare(result, folder: Path, side: str, *, relative: bool = False) -> dict[str, float]:
+    """{signal: max |site's - offline|} over the samples both hold, for every signal both have (NaN where the
+    other is not: inf); ``relative``: divided by the signal's largest |value| at the site (1 where that is 0)."""
     out = {}
     with np.load(Path(folder) / "timeseries.npz") as z:
         n = min(len(z["t"]), len(result.t))
@@ -48,5 +49,9 @@ def compare(result, folder: Path, side: str) -> dict[str, float]:
             a, b = z[name][:n].astype(np.float64), result[offline][:n]
             same_nan = np.isnan(a) == np.isnan(b)
             diff = np.abs(np.where(np.isnan(a) | np.isnan(b), 0.0, a - b))
-            out[name] = float(diff.max()) if same_nan.all() else float("inf")
+            worst = float(diff.max()) if same_nan.all() else float("inf")
+            if relative:
+                scale = float(np.nanmax(np.abs(a))) if np.isfinite(a).any() else 0.0
+                worst /= scale if scale > 0 else 1.0
+            out[name] = worst
     return out

@@ -450,6 +450,15 @@ def site_metrics(result, side: str) -> dict:
             "saturated_fraction": sat}
 
 
+def _scheduling() -> str:
+    try:
+        policy = os.sched_getscheduler(0)
+        name = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}.get(policy, policy)
+        return f"{name} {os.sched_getparam(0).sched_priority}"
+    except (AttributeError, OSError):
+        return "unknown"
+
+
 def _summary(site, result, scenario, late_start, late_done, *, steps, wall, seed, command, peer_hello, bind, peer,
              peer_stats, lags, stream_note) -> dict:
     ep, T = site.ep, site.T
@@ -469,6 +478,7 @@ def _summary(site, result, scenario, late_start, late_done, *, steps, wall, seed
         "trace": {d: (None if v is None else int(len(v))) for d, v in lags.items()},
         "metrics": site_metrics(result, site.side) if len(result.t) else {},
         "load_average_1min": os.getloadavg()[0],
+        "scheduling": _scheduling(),
         "peer_hello": peer_hello,
         "versions": versions(),
         "parameters": scenario.to_dict(),
