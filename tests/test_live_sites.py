@@ -226,10 +226,11 @@ def test_a_session_of_two_site_processes_and_its_offline_replay_agree_bit_for_bi
         assert s["network"]["peer_received"]["sent"] == n
     assert ss["network"]["malformed"] > 0 and sm["network"]["malformed"] == 0
     result, _, _ = replay(tmp_path / "master", tmp_path / "slave")
-    for side in ("master", "slave"):
+    for side in ("master", "slave"):  # docs/sites.md's tolerance; bit for bit but the body on MuJoCo's floor
         diffs = compare(result, tmp_path / side, side)
         assert len(diffs) >= 12 and any(k.endswith("_rx") for k in diffs), diffs
-        assert all(v == 0.0 for v in diffs.values()), {k: v for k, v in diffs.items() if v}
+        assert all(v == 0.0 for k, v in diffs.items() if k not in ("s_e", "ds_e")), {k: v for k, v in diffs.items() if v}
+        assert max(compare(result, tmp_path / side, side, relative=True).values()) <= 1e-12
 
 
 def test_the_scripted_device_drives_the_slave_site_and_the_body_lifts(tmp_path):
