@@ -285,14 +285,19 @@ def test_ctrl_c_at_one_site_ends_both_cleanly(tmp_path):
     assert es.strip().splitlines()[-1].startswith("teleop-mj: site slave: the master site ended the session")
 
 
-def test_sites_with_different_controllers_refuse_each_other(tmp_path):
+@pytest.mark.parametrize("master_args, says", [
+    (["--controller", "endob-applied"], "controller 'endob-applied', not 'pp'"),
+    (["--controller", "pp", "--set", "coupling.K_s=30000"], "scenario's parameters differ"),
+])
+def test_sites_that_differ_refuse_each_other(tmp_path, master_args, says):
     pm, ps = _free_ports(2)
     slave = _site("slave", ps, pm, tmp_path / "slave", "--controller", "pp", *FAST)
-    master = _site("master", pm, ps, tmp_path / "master", "--controller", "endob-applied", *FAST)
+    master = _site("master", pm, ps, tmp_path / "master", *master_args, *FAST)
     (rm, _, em), (rs, _, es) = _finish(master, slave)
     for code, err in ((rm, em), (rs, es)):
         assert code == 2 and len(err.strip().splitlines()) == 1, err
-        assert "controller" in err and "cannot run this session" in err
+        assert "cannot run this session" in err
+    assert says.replace("'endob-applied', not 'pp'", "'pp', not 'endob-applied'") in em and says in es
     assert not (tmp_path / "master").exists() and not (tmp_path / "slave").exists()
 
 
@@ -301,6 +306,7 @@ def test_sites_with_different_controllers_refuse_each_other(tmp_path):
     (["--controller", "endob"], "centralised"),
     (["--bind", "127.0.0.1"], "expected HOST:PORT"),
     (["--set", "sim.log_every=10"], "sim.log_every"),
+    (["--connect", "rerun+http://127.0.0.1:9/proxy"], "no Rerun viewer answers"),
 ])
 def test_a_site_refuses_bad_input_in_one_line(tmp_path, capsys, args, says):
     from teleop_mj import cli

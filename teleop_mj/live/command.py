@@ -90,6 +90,10 @@ def run(args, argv) -> int:
     peer = peer_mod.address(args.peer, "--peer")
     out = args.out or Path("runs") / f"site-{args.side}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     check_out(out, force=args.force)
+    if args.connect:
+        from teleop_mj.outputs.artifacts import viewer_listens
+
+        viewer_listens(args.connect)  # before the handshake: a wrong URL is one line, not a broken session
     if args.realtime:
         realtime()
     command = "teleop-mj " + " ".join(shlex.quote(a) for a in argv)

@@ -202,12 +202,24 @@ def check_scenario(scenario) -> None:
                          " and deadlines are per step); set sim.log_every = 1")
 
 
-def hello_info(controller: str, scenario, side: str, half, other) -> dict:
+def hello_info(controller: str, scenario, side: str, half, other, seed: int = 0) -> dict:
     sim = scenario.sim
     return {"protocol": D.VERSION, "side": side, "controller": controller,
             "control_dt": sim.dt * sim.steps_per_control, "packet_every": packet_every(scenario),
             "duration": sim.duration, "payload": list(half.PAYLOAD), "expects": list(other.PAYLOAD),
-            "alpha": scenario.teleop.alpha, "beta": scenario.teleop.beta, "trace": True, "pid": os.getpid()}
+            "alpha": scenario.teleop.alpha, "beta": scenario.teleop.beta, "trace": True, "pid": os.getpid(),
+            "seed": seed, "scenario_sha256": scenario_digest(scenario)}
+
+
+def scenario_digest(scenario) -> str:
+    """sha256 of the scenario's parameters (its name and sim.duration aside: each site may run its own length)."""
+    import hashlib
+    import json
+
+    d = scenario.to_dict()
+    d.pop("name", None)
+    d["sim"] = {k: v for k, v in d["sim"].items() if k != "duration"}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode("utf-8")).hexdigest()
 
 
 def compatible(mine: dict):
@@ -233,6 +245,12 @@ def compatible(mine: dict):
         if list(peer.get("payload", ())) != mine["expects"]:
             problems.append(f"its payload is {peer.get('payload')}, the {mine['controller']} {side} expects"
                             f" {mine['expects']}")
+        # a device's bridge sends neither: only two sites of teleop_mj must agree (the replay needs one scenario)
+        if "scenario_sha256" in peer and peer["scenario_sha256"] != mine["scenario_sha256"]:
+            problems.append("its scenario's parameters differ from this site's (give both the same --scenario and"
+                            " --set)")
+        if "seed" in peer and peer["seed"] != mine["seed"]:
+            problems.append(f"--seed {peer['seed']}, not {mine['seed']}")
         if problems:
             raise HandshakeError(f"the peer cannot run this session with this {side} site: " + "; ".join(problems))
 
@@ -250,7 +268,7 @@ def run_site(side: str, scenario, controller: str, *, bind: tuple[str, int], pee
     every = packet_every(scenario)
     plant = SitePlant(scenario, side)
     half, other, _ = make_half(controller, scenario, side, l_m=plant.l_m, l_s=plant.l_s, seed=seed)
-    mine = hello_info(controller, scenario, side, half, other)
+    mine = hello_info(controller, scenario, side, half, other, seed)
     ep = Endpoint(bind, peer, side)
     try:
         site = LiveSite(half, ep, name=controller, period=period, every=every, peer_payload=tuple(other.PAYLOAD),
