@@ -400,3 +400,28 @@ def test_a_site_plant_holds_the_other_side_at_rest_and_simulates_its_own():
     assert np.array_equal(site.data.qpos[2:4], rest) and not site.data.qvel[2:4].any()
     assert abs(full.data.qpos[2] - rest[0]) > 1e-4
     assert np.array_equal(site.data.qpos[:2], full.data.qpos[:2])  # the master side: bit for bit
+
+
+def test_two_hosts_clock_offset_from_the_echoed_round_trips():
+    """NTP's estimate from a datagram's echo: exact for equal ways, biased by half the asymmetry otherwise;
+    the smallest round trip wins; one host uses 0."""
+    from teleop_mj.live.peer import Clock
+
+    theta = 5.0  # the peer's clock minus ours
+
+    def echo(t1, out, back, hold):  # we send at t1 (ours); the peer answers after ``hold``
+        t3 = t1 + out + theta + hold  # its send, its clock
+        return D.Datagram(D.DATA, 1, 1, wall_sent=t3, echo_wall=t1, echo_hold=hold), t3 - theta + back
+
+    c = Clock()
+    d, t4 = echo(100.0, 2e-3, 2e-3, 3e-4)
+    c.sample(d, t4)
+    assert c.theta == pytest.approx(theta, abs=1e-12) and c.best_rtt == pytest.approx(4e-3)
+    d, t4 = echo(101.0, 1e-3, 3e-3, 1e-4)  # a longer way back: theta - 1 ms, and a round trip no shorter
+    c.sample(d, t4)
+    assert c.theta == pytest.approx(theta, abs=1e-12)
+    d, t4 = echo(102.0, 0.5e-3, 1.5e-3, 1e-4)  # the shortest round trip, asymmetric: biased by half of it
+    c.sample(d, t4)
+    assert c.best_rtt == pytest.approx(2e-3) and c.theta == pytest.approx(theta - 0.5e-3, abs=1e-12)
+    c.same_host = True
+    assert c.theta == 0.0 and c.estimate == pytest.approx(theta - 0.5e-3, abs=1e-12)
