@@ -28,9 +28,12 @@ exchange what they received (TRACE), so each site's folder holds the whole sessi
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import uuid
 
@@ -328,9 +331,9 @@ def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, o
         stream_note = stream.close()
     reason = {"ok": "done", "interrupted": "interrupted"}.get(loop.status, loop.status)
     incoming = "backward" if side == "master" else "forward"
-    with Staging(out, force=force) as tmp:
+    with Staging(out, force=force) as tmp, _ctrl_c_ends_the_exchange() as again:
         peer_stats, peer_lags = _close(ep, site, reason=reason, message=loop.message, steps=steps_done,
-                                       incoming=incoming, period=T)
+                                       incoming=incoming, period=T, again=again)
         rows, net = loop.rows()
         result = loop.result(rows, net, wall_s=end_wall - start, engine={"name": "python", "reason": "a live site"})
         own = {k: result[k] for k in OWN[side]}
@@ -338,13 +341,12 @@ def _session(site: LiveSite, loop: Loop, scenario, *, start: float, seed: int, o
         np.savez(tmp / "timeseries.npz", **own)
         np.savez(tmp / "deadlines.npz", late_start_s=late_start[:steps_done], late_done_s=late_done[:steps_done])
         sent_in = site.peer_bye.get("sent") if site.peer_bye else None
-        lags_in = ep.inbox.lags(sent_in if sent_in is not None else
-                                (max(ep.inbox.packets) + 1 if ep.inbox.packets else 0))
-        lags = {incoming: lags_in, ("forward" if incoming == "backward" else "backward"): peer_lags}
+        lags = {incoming: ep.inbox.lags(sent_in if sent_in is not None else
+                                        (max(ep.inbox.packets) + 1 if ep.inbox.packets else 0)),
+                ("forward" if incoming == "backward" else "backward"): peer_lags}  # None: the peer sent none
         empty = np.zeros(0, np.int32)
-        trace_mod.save(tmp / "trace.npz", trace_mod.Trace(T, site.every, empty if lags["forward"] is None
-                                                          else lags["forward"], empty if lags["backward"] is None
-                                                          else lags["backward"]))
+        trace_mod.save(tmp / "trace.npz", trace_mod.Trace(T, site.every, *(empty if lags[k] is None else lags[k]
+                                                                           for k in ("forward", "backward"))))
         _packets(tmp / "packets.npz", ep)
         summary = _summary(site, result, scenario, late_start[:steps_done], late_done[:steps_done],
                            steps=steps_done, wall=end_wall - start, seed=seed, command=command, peer_hello=peer_hello,
@@ -366,8 +368,22 @@ def _stream(stream, site: LiveSite) -> None:
     stream.send(cols[:, 0], columns)
 
 
+@contextlib.contextmanager
+def _ctrl_c_ends_the_exchange():
+    """While the sites exchange their traces and the folder is written, Ctrl-C ends the exchange early (the
+    folder is still written, with what arrived) instead of losing the folder; yields a list it appends to."""
+    pressed: list = []
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, lambda *_: pressed.append(1)) if main else None
+    try:
+        yield pressed
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
+
+
 def _close(ep: Endpoint, site: LiveSite, *, reason: str, message: str, steps: int, incoming: str,
-           period: float) -> tuple[dict | None, np.ndarray | None]:
+           period: float, again: list = ()) -> tuple[dict | None, np.ndarray | None]:
     """BYE (how many packets we sent), then the trace exchange: once the peer's BYE says how many it sent, our
     received lags go out in TRACE chunks (until ACKed) and the peer's come in. Returns (the peer's statistics
     of what it received from us, the peer's lags), as far as the peer sent them."""
@@ -399,7 +415,7 @@ def _close(ep: Endpoint, site: LiveSite, *, reason: str, message: str, steps: in
         if ours_done() and theirs_done():
             ep.message(D.BYE, bye)  # the last word: our statistics, whatever the peer saw before
             break
-        if t > give_up or t - ep.last_heard > CLOSE_TIMEOUT:
+        if t > give_up or t - ep.last_heard > CLOSE_TIMEOUT or again:
             break
         if t >= next_send:
             ep.message(D.BYE, bye)
@@ -419,7 +435,7 @@ def _close(ep: Endpoint, site: LiveSite, *, reason: str, message: str, steps: in
             ep.send(D.encode(D.Datagram(D.ACK, ep.side, ep.session, seq=d.seq, wall_sent=now())))
     # ACK the peer's chunks a little longer, in case one of our ACKs was lost
     end = now() + 0.1
-    while now() < end and peer_total is not None:
+    while now() < end and peer_total is not None and not again:
         ep.wait(now() + 0.02)
         for d in ep.pop(D.TRACE):
             ep.send(D.encode(D.Datagram(D.ACK, ep.side, ep.session, seq=d.seq, wall_sent=now())))
