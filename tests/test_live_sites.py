@@ -225,6 +225,10 @@ def test_a_session_of_two_site_processes_and_its_offline_replay_agree_bit_for_bi
         assert s["clock"]["same_host"] and s["trace"] == {"forward": n, "backward": n}
         assert s["network"]["peer_received"]["sent"] == n
     assert ss["network"]["malformed"] > 0 and sm["network"]["malformed"] == 0
+    with np.load(tmp_path / "master" / "trace.npz") as a, np.load(tmp_path / "slave" / "trace.npz") as b:
+        for k in ("forward", "backward", "period", "every"):  # both folders hold the whole session's trace
+            assert np.array_equal(a[k], b[k]), k
+        assert (a["forward"] >= 0).sum() == ss["network"]["received"]["kept"] + ss["network"]["received"]["dropped_late"]
     result, _, _ = replay(tmp_path / "master", tmp_path / "slave")
     for side in ("master", "slave"):  # docs/sites.md's tolerance; bit for bit but the body on MuJoCo's floor
         diffs = compare(result, tmp_path / side, side)
