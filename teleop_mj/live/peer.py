@@ -182,12 +182,17 @@ class Inbox:
 
 
 class Endpoint:
-    """The site's UDP socket to one peer: send, and read what arrived (the peer's only, decoded)."""
+    """The site's UDP socket to one peer: send, and read what arrived (the peer's only, decoded). Datagrams are
+    taken from any source address (a bridge behind NAT may send from another port): the session id and the
+    sender's side select them."""
 
     def __init__(self, bind: tuple[str, int], peer: tuple[str, int], side: str):
         self.side = D.SIDES.index(side)
-        self.peer = peer
         family = socket.AF_INET6 if ":" in bind[0] else socket.AF_INET
+        try:  # a host name once, not at every sendto
+            self.peer = socket.getaddrinfo(peer[0], peer[1], family, socket.SOCK_DGRAM)[0][4][:2]
+        except (socket.gaierror, UnicodeError) as exc:
+            raise ValueError(f"--peer {peer[0]}:{peer[1]}: cannot resolve the host ({exc})") from None
         self.sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
