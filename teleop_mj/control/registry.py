@@ -43,8 +43,8 @@ def links(scenario, *, period: float, seed: int) -> tuple[Link, Link]:
     every = packet_every(scenario)
     if ch.trace:  # a live session's delays and losses, packet by packet (teleop_mj.network.trace)
         sim = scenario.sim
-        packets = -(-(-(-int(round(sim.duration / sim.dt)) // sim.steps_per_control)) // every)
-        tr = trace.for_run(ch.trace, period=period, every=every, packets=packets)
+        n_control = -(-int(round(sim.duration / sim.dt)) // sim.steps_per_control)  # ceil: the last may be short
+        tr = trace.for_run(ch.trace, period=period, every=every, packets=-(-n_control // every))
         return (Link(delay=0.0, jitter=0.0, loss=0.0, every=every, period=period, trace=tr.forward),
                 Link(delay=0.0, jitter=0.0, loss=0.0, every=every, period=period, trace=tr.backward))
     return (Link(delay=ch.delay, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
