@@ -3,6 +3,7 @@
     python scripts/site_bench.py                                  # endob-applied and pp + TDPA, 10 s at 1 kHz
     python scripts/site_bench.py --control-dt 1e-4 --duration 2   # the default 10 kHz control rate
     python scripts/site_bench.py --json bench.json --keep DIR
+    python scripts/site_bench.py --replay runs/s1/master runs/s1/slave   # an existing session's replay only
 
 Per session: `teleop-mj site slave` and `teleop-mj site master` as two processes (--bind / --peer on free
 127.0.0.1 ports), then the one-process rig over ``channel.trace`` = the session's trace (teleop_mj.live.replay).
@@ -128,7 +129,18 @@ def main(argv=None) -> int:
     p.add_argument("--realtime", action="store_true", help="both sites under SCHED_FIFO (teleop-mj site --realtime)")
     p.add_argument("--keep", type=Path, help="keep the site folders here")
     p.add_argument("--json", type=Path, help="write the results here")
+    p.add_argument("--replay", nargs=2, type=Path, metavar=("MASTER", "SLAVE"),
+                   help="only replay the session whose site folders these are, and compare")
     args = p.parse_args(argv)
+    if args.replay:
+        from teleop_mj.live.replay import compare, replay
+
+        result, _, _ = replay(*args.replay)
+        for side, folder in zip(("master", "slave"), args.replay):
+            diffs, rel = compare(result, folder, side), compare(result, folder, side, relative=True)
+            print(f"{side}: {len(diffs)} signals, max |diff| {max(diffs.values()):.3g}, relative {max(rel.values()):.2g};"
+                  f" differing: {', '.join(k for k, v in diffs.items() if v) or 'none'}")
+        return 0
     results = []
     for name in args.configs.split(","):
         with tempfile.TemporaryDirectory() as tmp:
