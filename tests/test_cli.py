@@ -44,7 +44,7 @@ def test_run_writes_timeseries_and_summary(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "lift" and s["controller"] == "endob"
     assert s["parameters"]["teleop"]["beta"] == 0.05 and s["steps"] == 3000 and s["dt_s"] == 1e-4
-    assert s["versions"]["mujoco"] and s["wall_s"] > 0 and s["realtime_factor"] > 0
+    assert s["versions"]["mujoco"] and s["sim_wall_s"] > 0 and s["realtime_factor"] > 0
     assert "--set teleop.beta=0.05" in s["command"]
     for key in ("e_P_max_after_1s", "e_P_rms_lifted", "e_F_max_lifted", "lift_off_s", "touch_down_s", "s_e_max_m",
                 "f_e_max_N", "tau_m_absmax", "tau_s_absmax", "saturated_fraction", "tau_m_total_variation",
@@ -263,3 +263,11 @@ def test_debug_after_the_subcommand_shows_the_traceback(tmp_path):
 
     with pytest.raises(ValueError, match="channel.delay = 'abc': must be a number"):
         main(["run", "--set", "channel.delay=abc", "--debug", "--out", str(tmp_path / "x")])
+
+
+@pytest.mark.parametrize("command, folder", [("run", "runs/<scenario>-<controller>-<time>/"),
+                                             ("compare", "runs/<scenario>-compare-<time>/")])
+def test_help_gives_the_real_default_folder(command, folder, capsys):
+    assert main([command, "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"output folder (default {folder})" in text
