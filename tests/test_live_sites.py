@@ -272,8 +272,9 @@ def test_ctrl_c_at_one_site_ends_both_cleanly(tmp_path):
     args = ["--controller", "endob-applied", "--duration", "600", *FAST]
     slave = _site("slave", ps, pm, tmp_path / "slave", *args)
     master = _site("master", pm, ps, tmp_path / "master", *args)
-    try:
+    try:  # both have run a step: the session is on
         _read_until(master, "started")
+        _read_until(slave, "started")
     except BaseException:
         for p in (master, slave):
             p.kill()
