@@ -2,7 +2,7 @@
 
     python scripts/bench.py [--repeats 3] [--controller endob] [--json out.json] [--no-artifacts] [--no-memory]
                             [--video-only] [--video-seconds 3] [--recording-only] [--channel-only]
-                            [--architectures-only]
+                            [--architectures-only] [--compile-only] [--compiled-only]
 
 Measures (best of --repeats, to shrug off a shared machine's noise):
 * bare:        a bare ``mj_step`` loop on the plant's model (body on the floor, levers at rest);
@@ -32,6 +32,12 @@ and prints closed-loop / bare and the real-time factor of the 10 s run. Then, on
 * architectures: one step of the 10 s run of pp, pf, 4ch and wave with TDPA over the lossy channel
                (ARCH_CHANNEL: 50 ms, 5 ms jitter, 1 % loss) on the compiled engine over bare nstep (the goal: <= 1.4), the Python
                engine's ratio beside it, interleaved per repeat (--architectures-only: only these);
+* compile (--compile-only): CPU seconds of a whole `teleop-mj run` (lift, endob, 0.05 s, no artifacts) in a
+               copy of the package with an empty NUMBA_CACHE_DIR (cold), again (warm), after an edit to one
+               controller law (laws/tsm.py: only the paper's law's block recompiles) and after an edit to a law
+               of the loop (laws/plant.py: the loop recompiles), each beyond the warm run (the goals: cold <= 15 s,
+               law edit <= 5 s);
+* compiled (--compiled-only): one step of the 10 s run on the compiled engine / bare nstep, interleaved;
 * memory:      peak RSS of `teleop-mj run` (no artifacts) for lift-cycles at 1, 3 and 12 cycles
                (10, 30 and 120 s, logged at 1 kHz), and 3 cycles logged every step, each in a fresh process.
 """
@@ -91,7 +97,16 @@ def main(argv=None) -> int:
                     help="measure only pp, pf, 4ch, wave with TDPA over the channel, compiled and Python / bare nstep")
     ap.add_argument("--against", metavar="TREE", help="also time the 10 s run's loop in another source tree of"
                     " teleop_mj (e.g. `git worktree add /tmp/old REV`), interleaved with this tree's Python engine")
+    ap.add_argument("--compile-only", action="store_true",
+                    help="measure only the JIT: a cold first run, a warm one, after editing a law, after editing the loop")
+    ap.add_argument("--compiled-only", action="store_true", help="measure only the compiled engine / bare nstep")
     args = ap.parse_args(argv)
+    if args.compile_only:
+        _report(compile_cost(args.controller), args.json)
+        return 0
+    if args.compiled_only:
+        _report(compiled_figures(preset(args.scenario), args.controller, args.repeats), args.json)
+        return 0
     if args.recording_only:
         _report(recording_cost(args.scenario, args.controller, args.repeats), args.json)
         return 0
@@ -176,6 +191,74 @@ def main(argv=None) -> int:
                mujoco=mujoco.__version__, python=sys.version.split()[0])
     _report(out, args.json)
     return 0
+
+
+def compile_cost(controller: str = "endob") -> dict:
+    """CPU seconds (user + system) of whole `teleop-mj run` processes in a copy of the package (so the edits below
+    touch no tree of yours) with an empty NUMBA_CACHE_DIR: cold, warm, after editing a controller law (tsm.py),
+    after editing a law the loop reaches (plant.py); each edit appends a comment, which changes the sources'
+    hash and nothing else. The figures beyond the warm run are what a user waits for."""
+    import os
+    import resource
+    import shutil
+    import tempfile
+
+    root = Path(__file__).resolve().parents[1]
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    out: dict = {"compile_controller": controller}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        shutil.copytree(root / "teleop_mj", tree / "teleop_mj", ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(root / "assets", tree / "assets")
+        env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": f"{tmp}/cache"}
+
+        def run(label: str) -> None:
+            t0 = cpu()
+            subprocess.run([sys.executable, "-m", "teleop_mj", "run", "--scenario", "lift", "--controller", controller,
+                            "--duration", "0.05", "--no-video", "--no-rerun", "--no-figures", "--quiet",
+                            "--out", f"{tmp}/{label}"], cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+            out[f"cpu_{label}_s"] = cpu() - t0
+            engine = json.loads((Path(tmp) / label / "summary.json").read_text())["engine"]
+            out[f"jit_{label}"] = ", ".join([f"loop {engine['jit']}"] + [f"{b['block']}/{b['side']} {b['jit']}"
+                                                                         for b in engine.get("blocks", ())])
+
+        run("cold")
+        run("warm")
+        for label, law in (("law_edit", "laws/tsm.py"), ("loop_edit", "laws/plant.py")):
+            f = tree / "teleop_mj" / law
+            f.write_text(f.read_text() + "\n# edited by scripts/bench.py --compile-only\n")
+            run(label)
+            run(f"{label}_warm")
+    for label in ("cold", "law_edit", "loop_edit"):
+        out[f"{label}_beyond_warm_s"] = out[f"cpu_{label}_s"] - out["cpu_warm_s"]
+    return out
+
+
+def compiled_figures(sc, controller: str, repeats: int) -> dict:
+    """One step of the run on the compiled engine over a bare ``mj_step(m, d, nstep=N)`` timed just before it
+    (best of ``repeats`` each)."""
+    plant = LiftPlant(sc)
+    m, d = plant.model, plant.data
+
+    def bare_nstep(n):
+        mujoco.mj_step(m, d, nstep=n)
+
+    compiled = sc.replace({"sim.engine": "compiled"})
+    simulate(compiled.replace({"sim.duration": 0.01}), controller)  # compile or load
+    bare, step = [], []
+    for _ in range(repeats):
+        plant.reset()
+        bare.append(per_step(bare_nstep, 100_000))
+        r = simulate(compiled, controller)
+        assert r.engine["name"] == "compiled" and r.status == "ok", (r.engine, r.message)
+        step.append(r.wall_s / r.steps)
+    return {"controller": controller, "compiled_us": min(step) * 1e6, "bare_nstep_us": min(bare) * 1e6,
+            "compiled_over_bare_nstep": min(step) / min(bare)}
 
 
 LOSSY = {"channel.delay": 0.05, "channel.jitter": 0.005, "channel.loss": 0.01}

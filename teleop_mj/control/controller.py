@@ -117,6 +117,12 @@ class BilateralTSM:
         self.tau_m, self.tau_s, self.saturated = tau_m, tau_s, 1.0 if sat else 0.0
         return tau_m, tau_s
 
+    def compiled(self):
+        """This law in the compiled form (teleop_mj.control.tsm_blocks.central): a CompiledLaw at reset."""
+        from teleop_mj.control import tsm_blocks
+
+        return tsm_blocks.central(self)
+
     def observe(self, dtau_m: float, dtau_s: float) -> None:
         """The observers' update that the latest ``step`` deferred (defer=True), with its torques corrected by
         dtau = applied - computed [N m] (teleop_mj.laws.tsm.observe)."""

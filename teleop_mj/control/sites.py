@@ -31,6 +31,9 @@ import math
 from dataclasses import dataclass
 
 from teleop_mj.control.controller import BilateralTSM, Measurement
+from teleop_mj.control import tsm_blocks
+from teleop_mj.control.form import pair
+from teleop_mj.control.tsm_blocks import applied_correction, site_saturated
 
 
 @dataclass(slots=True)
@@ -102,6 +105,18 @@ class TwoSites:
     def channel_stats(self) -> dict:
         return {"forward": self.forward.stats(), "backward": self.backward.stats()}
 
+    def links(self) -> tuple:
+        """(forward, backward): the channel's two links (teleop_mj.network.channel.Link)."""
+        return self.forward, self.backward
+
+    def compiled(self):
+        """(master, slave) in the compiled form (teleop_mj.control.form.CompiledHalf), or None when a half has
+        none (a user's Python half)."""
+        halves = [getattr(h, "compiled", lambda: None)() for h in (self.master, self.slave)]
+        if None in halves:
+            return None
+        return pair(*halves)
+
 
 class PaperSite:
     """One site's half of the paper's controller (``endob``, ``ndob``, ``baseline``).
@@ -142,8 +157,12 @@ class PaperSite:
         self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = law.u_P, law.u_F, law.d_P_hat, law.d_F_hat
         tau = tau_m if self.side == "master" else tau_s
         # saturated: this site's applied torque was clipped (not the other row, which it never applies)
-        self.saturated = 1.0 if (law.saturated and abs(tau) >= law.tau_max) else 0.0
+        self.saturated = 1.0 if site_saturated(law.saturated, tau, law.tau_max) else 0.0
         return tau
+
+    def compiled(self):
+        """This half in the compiled form (teleop_mj.control.tsm_blocks.half), at reset."""
+        return tsm_blocks.half(self, applied=False)
 
 
 # the causal splits: controller name -> the paper's method it splits (baseline has no observer: its split is
@@ -185,11 +204,11 @@ class AppliedSite(PaperSite):
     def step(self, local: LocalReading, remote: tuple | None) -> float:
         law = self.law
         if self.stepped:
-            tau_rx = remote[4] if remote is not None else 0.0
-            if self.side == "master":
-                law.observe(0.0, tau_rx - law.tau_s)
-            else:
-                law.observe(tau_rx - law.tau_m, 0.0)
+            law.observe(*applied_correction(self.side == "master", remote[4] if remote is not None else 0.0,
+                                            law.tau_m, law.tau_s))
         self.tau = tau = PaperSite.step(self, local, remote)
         self.stepped = True
         return tau
+
+    def compiled(self):
+        return tsm_blocks.half(self, applied=True)

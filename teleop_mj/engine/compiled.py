@@ -31,18 +31,18 @@ import types as pytypes
 import mujoco
 import numpy as np
 
+from teleop_mj.control import diagram
 from teleop_mj.control.controller import Measurement
-from teleop_mj.control.plugins import REMOTE_MAX, CompiledHalf, CompiledLaw, flatten, is_spec
-from teleop_mj.control.sites import AppliedSite, PaperSite, TwoSites
+from teleop_mj.control.form import REMOTE_MAX, flatten
 from teleop_mj.engine import kernels as K
-from teleop_mj.engine import plugin_kernels, site_kernels
+from teleop_mj.engine import plugin_kernels
 from teleop_mj.engine.loop import Loop
 from teleop_mj.engine.step import NOISE_BLOCK, WARNING_CHECK, Diverged, check_state, next_row
 from teleop_mj.laws.operator import Path
-from teleop_mj.laws.plant import LOST_BODY, LOST_HAND
+from teleop_mj.laws.plant import LOST_BODY, LOST_HAND, cos_pi
 
-# addresses of P, S, LS, LOG, NET, NOISE, RF, RB, EXC, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
-_ARRAYS = 13
+# addresses of P, S, LOG, NET, NOISE, RF, RB, EXC, sensordata, ctrl, qfrc_applied, armature; their sizes; the mjData
+_ARRAYS = 12
 _TABLE = 2 * _ARRAYS + 1
 
 
@@ -92,14 +92,13 @@ def _callback(m, d):
     a = slot[0]
     if a == 0:
         return
-    tab = carray(_i64(a), 27)  # _TABLE
-    if _addr(d) != tab[26]:  # another run's mjData (a Python-engine run in another thread): not ours
+    tab = carray(_i64(a), 25)  # _TABLE
+    if _addr(d) != tab[24]:  # another run's mjData (a Python-engine run in another thread): not ours
         return
-    K.control_step(carray(_f64(tab[0]), tab[13]), carray(_f64(tab[1]), tab[14]),
-                   carray(_f64(tab[2]), (2, K.LS_SIZE)), carray(_f64(tab[3]), tab[16]),
-                   carray(_f64(tab[4]), tab[17]), carray(_f64(tab[5]), tab[18]), carray(_f64(tab[6]), tab[19]),
-                   carray(_f64(tab[7]), tab[20]), carray(_f64(tab[8]), tab[21]), carray(_f64(tab[9]), tab[22]),
-                   carray(_f64(tab[10]), tab[23]), carray(_f64(tab[11]), tab[24]), carray(_f64(tab[12]), tab[25]))
+    K.control_step(carray(_f64(tab[0]), tab[12]), carray(_f64(tab[1]), tab[13]), carray(_f64(tab[2]), tab[14]),
+                   carray(_f64(tab[3]), tab[15]), carray(_f64(tab[4]), tab[16]), carray(_f64(tab[5]), tab[17]),
+                   carray(_f64(tab[6]), tab[18]), carray(_f64(tab[7]), tab[19]), carray(_f64(tab[8]), tab[20]),
+                   carray(_f64(tab[9]), tab[21]), carray(_f64(tab[10]), tab[22]), carray(_f64(tab[11]), tab[23]))
 
 
 def _build_callback():
@@ -142,105 +141,78 @@ def _callback_shielded():
 
 
 # ------------------------------------------------------------------ what the engine covers
-def uncovered(scenario, controller, plant) -> str:
-    """Why the compiled engine cannot run this, or "" when it can."""
-    from teleop_mj.control.architectures import ARCHITECTURES
-    from teleop_mj.control.controller import METHODS
-    from teleop_mj.control.sites import SPLITS
+def compiled_form(c) -> list:
+    """The blocks a controller object runs as on the compiled engine: [a CompiledLaw] or [its two CompiledHalf]
+    (its ``compiled()``, teleop_mj.control.form), or [] when it has none (a Python controller)."""
+    make = getattr(c, "compiled", None)
+    form = make() if callable(make) else None
+    if form is None:
+        return []
+    return list(form) if isinstance(form, tuple) else [form]
+
+
+def uncovered(scenario, controller, plant, made=None) -> str:
+    """Why the compiled engine cannot run this, or "" when it can; ``made``: the controller built from
+    ``controller``'s name (teleop_mj.engine.build), built here when not given."""
+    from teleop_mj.control.registry import CONTROLLERS
 
     if K.numba is None:
         return "numba is not installed (pip install numba)"
-    law = compiled_law(scenario, controller)
-    if law is None and not isinstance(controller, str):
-        return ("the controller is a Python object (a user's controller runs compiled only in the compiled form,"
-                " teleop_mj.control.plugins.CompiledLaw)")
-    if law is None and is_spec(controller):
-        return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw or CompiledHalf"
-                " pair: the compiled form is in teleop_mj/control/plugins.py)")
-    if law is None and controller not in METHODS and controller not in SPLITS and controller not in ARCHITECTURES:
-        return (f"controller {controller!r} is not a built-in controller"
-                f" ({', '.join((*METHODS, *SPLITS, *ARCHITECTURES))})")
+    if not isinstance(controller, str):
+        if getattr(controller, "compiled", lambda: None)() is not controller:
+            return ("the controller is a Python object (a user's controller runs compiled only in the compiled form,"
+                    " teleop_mj.control.form.CompiledLaw)")
+    elif not compiled_form(made if made is not None else build_named(scenario, controller, plant)):
+        if controller not in CONTROLLERS:
+            return (f"controller {controller!r} is a Python plugin (its factory returns no CompiledLaw or CompiledHalf"
+                    " pair: the compiled form is in teleop_mj/control/form.py)")
+        return f"controller {controller!r} has no compiled form here"
     if plant is not None and plant.k != 0:
         return "the plant passed in has already advanced"
     return ""
 
 
-def compiled_law(scenario, controller):
-    """The CompiledLaw that ``controller`` (an object or a controller's name) is or that its plugin's factory
-    makes, or the (master, slave) CompiledHalf pair it makes, else None (a built-in's name, a Python
-    controller)."""
-    if isinstance(controller, CompiledLaw):
-        return controller
-    if not isinstance(controller, str) or not is_spec(controller):
-        return None
-    from teleop_mj.control.plugins import make
+def build_named(scenario, name: str, plant=None, seed: int = 0):
+    from teleop_mj.control.registry import build
     from teleop_mj.physics.geometry import L_M, L_S
 
-    made = make(controller, scenario, l_m=L_M, l_s=L_S, dt=scenario.sim.dt * scenario.sim.steps_per_control)
-    if isinstance(made, CompiledLaw) or (isinstance(made, tuple) and isinstance(made[0], CompiledHalf)):
-        return made
-    return None
-
-
-def compiled_parts(c) -> list:
-    """What a run of a user's compiled controller ``c`` compiles: [the CompiledLaw], [its two CompiledHalf],
-    or [] (a built-in)."""
-    if isinstance(c, CompiledLaw):
-        return [c]
-    if isinstance(c, TwoSites) and isinstance(c.master, CompiledHalf):
-        return [c.master, c.slave]
-    return []
+    l_m, l_s = (plant.l_m, plant.l_s) if plant is not None else (L_M, L_S)
+    return build(name, scenario, l_m=l_m, l_s=l_s, dt=scenario.sim.steps_per_control * scenario.sim.dt, seed=seed)
 
 
 # ------------------------------------------------------------------ the run
-def _params(scenario, plant, controller, plugin=()) -> np.ndarray:
-    """P of a run; ``plugin``: for a user's compiled controller, (C function, flat constants, state) of its
-    CompiledLaw or of each of its CompiledHalf (teleop_mj.engine.plugin_kernels)."""
+def _params(scenario, plant, controller, parts, compiled) -> np.ndarray:
+    """P of a run of ``controller``; ``parts``: its blocks, ``compiled``: (C function, flat constants, state) of each."""
     sim = scenario.sim
-    two = isinstance(controller, TwoSites)
-    # a classic architecture's TDPA-wrapped halves (not the paper's sites, not a user's compiled halves)
-    arch = two and not plugin and not isinstance(controller.master, PaperSite)
-    law = None if (arch or plugin) else controller.master.law if two else controller
     P = np.zeros(K.P_SIZE)
-    P[K.P_APPLIED] = two and isinstance(controller.master, AppliedSite)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
     P[K.P_DECIM] = sim.log_every > 1
     sn = scenario.sensors
     P[K.P_NOISY] = any((sn.q_noise, sn.dq_noise, sn.f_noise))
-    P[K.P_TWO] = two
+    P[K.P_TWO] = len(parts) == 2
     op = scenario.operator
     for block, values in (("CONTACT", plant.contact), ("GEOMETRY", plant.geometry), ("PIVOT_M", plant.pivot_m),
                           ("PIVOT_S", plant.pivot_s), ("TERMS", plant.terms), ("INERTIA", plant.inertia),
                           ("HAND", plant.hand), ("PATH", Path(op.s_ref_amp, op.t_turn, op.cycles))):
         K.put(P, block, values)
     P[K.P_NOISE_BLOCK] = NOISE_BLOCK
-    if plugin:  # the addresses of the plugin's C functions, their constants and states; the halves' payloads
-        PK = plugin_kernels
-        at = K.P_PLUGIN
-        for part, (fn, flat, state) in zip((PK.MASTER, PK.SLAVE), plugin):
-            P[at + part + PK.FN], P[at + part + PK.CONSTANTS], P[at + part + PK.STATE] = (
-                fn.address, flat.ctypes.data, state.ctypes.data)
-        if two:
-            P[at + PK.N_M], P[at + PK.N_S] = len(controller.master.PAYLOAD), len(controller.slave.PAYLOAD)
-    elif arch:
-        site_kernels.put(P, K.P_SITE_M, controller.master)
-        site_kernels.put(P, K.P_SITE_S, controller.slave)
-    else:
-        K.put(P, "LAW", law.constants)
-        for block, gains, obs in (("OBS_P", "LP", law.observer_P), ("OBS_F", "LF", law.observer_F)):
-            if obs is not None:
-                K.put(P, block, obs.spec)
-                K.put(P, gains, obs.L_w)
-    if two:
-        P[K.P_PERIOD] = controller.forward.period
+    PK, at = plugin_kernels, K.P_BLOCKS  # the blocks' C functions, constants and states; what the halves declare
+    for side, (fn, flat, state) in zip((PK.MASTER, PK.SLAVE), compiled):
+        P[at + side + PK.FN], P[at + side + PK.CONSTANTS], P[at + side + PK.STATE] = (
+            fn.address, flat.ctypes.data, state.ctypes.data)
+    if len(parts) == 2:  # the two-site path's sizes, from the run's diagram (teleop_mj.control.diagram)
+        z = diagram.sizes(diagram.build(controller))
+        P[at + PK.N_M], P[at + PK.N_S], P[at + PK.LOG_M], P[at + PK.LOG_S], P[at + PK.ENERGY] = (
+            z["n_m"], z["n_s"], z["log_m"], z["log_s"], z["energy"])
+    P[K.P_PERIOD] = sim.steps_per_control * sim.dt  # the control period the links count ages in
     P[K.P_DELAY] = sim.compute_delay
     P[K.P_EXC] = plant.excitation is not None
     return P
 
 
-def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None, plant=None, reason: str = ""):
-    """teleop_mj.engine.python.simulate_python on the compiled engine: the same Result, bit for bit."""
-    from teleop_mj.control.registry import build
+def simulate_compiled(scenario, controller, *, seed: int = 0, progress=None, plant=None, reason: str = ""):
+    """teleop_mj.engine.python.simulate_python on the compiled engine: the same Result, bit for bit.
+    ``controller``: a name (built here) or an object in the compiled form (its ``compiled()``)."""
     from teleop_mj.errors import stop_requested
     from teleop_mj.physics.plant import LiftPlant
 
@@ -249,36 +221,36 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     sim = scenario.sim
     n_steps = int(round(sim.duration / sim.dt))
     N, L = sim.steps_per_control, sim.log_every
-    c = controller if isinstance(controller, CompiledLaw) else build(controller, scenario, l_m=plant.l_m,
-                                                                      l_s=plant.l_s, dt=N * sim.dt, seed=seed)
+    c = build_named(scenario, controller, plant, seed) if isinstance(controller, str) else controller
     c.reset()
-    two = isinstance(c, TwoSites)
-    parts = compiled_parts(c)
-    links = (c.forward, c.backward) if two else ()
+    parts = compiled_form(c)
+    if not parts:
+        raise ValueError(f"controller {getattr(c, 'name', c)!r} has no compiled form: run it on the Python engine")
+    two = len(parts) == 2
+    links = c.links() if two else ()
     for link in links:  # the links' states carry the payload floats: the kernels run the law on them
-        link.reset(floats=REMOTE_MAX if parts else K.PAYLOAD)
+        link.reset(floats=REMOTE_MAX)
     m, d = plant.model, plant.data
-    plugin = []  # each part's C function, constants as flat floats and state (alive until the run ends)
+    compiled, blocks = [], []  # each block's C function, constants as flat floats and state (alive until the end)
     for part in parts:
-        fn, plugin_jit = plugin_kernels.compile(part)
-        plugin.append((fn, np.array(flatten(part.constants) or [0.0]), part.state))
-        jit = {**jit, **plugin_jit}
+        fn, info = plugin_kernels.compile(part)
+        compiled.append((fn, np.array(flatten(part.constants) or [0.0]), part.state))
+        blocks.append({"block": part.name, "side": getattr(part, "side", "both"), "jit": info["plugin_jit"],
+                       "key": info["plugin_key"], "compile_s": info["plugin_compile_s"]})
+        if not getattr(part.law if hasattr(part, "law") else part, "step_fn").__module__.startswith("teleop_mj."):
+            jit = {**jit, **info}  # a user's plugin: named as such
+    jit = {**jit, "compile_s": jit["compile_s"] + sum(b["compile_s"] for b in blocks), "blocks": blocks}
 
-    P = _params(scenario, plant, c, plugin)
+    P = _params(scenario, plant, c, parts, compiled)
     S = np.zeros(K.S_SIZE + K.RING_WIDTH * sim.compute_delay)  # the ring of sim.compute_delay at its end
-    S[K.S_T], S[K.S_COS_PI_T] = plant.t, plant._cos_pi_t
+    S[K.S_T], S[K.S_COS_PI_T] = plant.t, cos_pi(plant.t)  # as the plant's reset set it
     S[K.S_N_H:K.S_N_H + 3], S[K.S_N_E:K.S_N_E + 3] = plant.normal_h, plant.normal_e
-    LS = np.zeros((2, K.LS_SIZE))
-    for row in LS:
-        K.law_reset(P, row)
     decimated = L > 1
-    width = K.LOG_WIDTH + (6 if decimated else 0)
+    width = K.LOG_WIDTH + (K.NEXT_WIDTH if decimated else 0)
     n_rows = -(-(-(-n_steps // N)) // L)
     LOG = np.zeros(n_rows * width)
-    net_width = (plugin_kernels.net_width(P, K.P_PLUGIN) if parts and two
-                 else site_kernels.net_width(P[K.P_SITE_M], P[K.P_SITE_S]) if P[K.P_SITE_M] != 0.0
-                 else K.net_width(P[K.P_APPLIED] != 0.0))
-    assert not two or net_width == len(c.NETWORK_COLUMNS)
+    net_width = int(plugin_kernels.net_width(P, K.P_BLOCKS)) if two else 0
+    assert not two or net_width == len(c.NETWORK_COLUMNS), (net_width, c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
@@ -286,7 +258,7 @@ def simulate_compiled(scenario, controller: str, *, seed: int = 0, progress=None
     # the plant's excitation table (teleop_mj.physics.operator), the one the Python engine reads
     EXC = np.zeros(3) if plant.excitation is None else plant.excitation.reshape(-1)
     assert EXC.size >= 3 * (n_steps + 1) or plant.excitation is None
-    arrays = (P, S, LS, LOG, NET, NOISE, RF, RB, EXC, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
+    arrays = (P, S, LOG, NET, NOISE, RF, RB, EXC, d.sensordata, d.ctrl, d.qfrc_applied, m.dof_armature)
     for a in arrays:
         assert a.dtype == np.float64 and a.flags.c_contiguous
     table = np.array([a.ctypes.data for a in arrays] + [a.size for a in arrays] + [d._address], dtype=np.int64)

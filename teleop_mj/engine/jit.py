@@ -1,96 +1,25 @@
-"""numba for the compiled engine's kernels: ``njit`` (cached, keyed on the laws' sources by
-teleop_mj.engine.jitcache), and ``block`` / ``store``, which move a namedtuple of floats between a float
-array and registers (teleop_mj.engine.kernels, site_kernels rebuild the laws' constants and states
-with them). Without numba, plain Python stand-ins (the Python engine runs; the compiled one says numba
-is missing).
+"""numba for the compiled engine's kernels: ``njit`` (cached, keyed on the sources each function reaches by
+teleop_mj.engine.jitcache); ``block`` / ``store`` / ``padded`` (teleop_mj.control.arrays) move a namedtuple of
+floats between a float array and registers. Without numba, a plain Python stand-in (the Python engine runs;
+the compiled one says numba is missing).
 """
 
 from __future__ import annotations
 
+from teleop_mj.control.arrays import block, padded, store  # noqa: F401 (the kernels' moves)
+
 try:
     import numba
-    from llvmlite import ir
-    from numba.core import types
-    from numba.extending import intrinsic
 
     from teleop_mj.engine import jitcache
 
-    jitcache.install()  # before the first njit(cache=True): the cache is keyed on the laws' sources too
+    jitcache.install()  # before the first njit(cache=True): the cache is keyed on the sources reached
 
     # error_model="numpy": IEEE division (no zero checks; none of the kernels divides by a possible 0)
     njit = numba.njit(cache=True, error_model="numpy")
-
-    @intrinsic
-    def block(typingctx, a, at, n):
-        """(a[at], ..., a[at + n - 1]) of a C-contiguous 1-d array, n a literal: n loads, no bounds check.
-        numba's to_fixed_tuple sets one item of the tuple per loop trip and copies the whole tuple each
-        time (n^2 moves: 1225 for the law's 35 constants, most of law_step's time)."""
-        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
-                and isinstance(n, types.IntegerLiteral) and isinstance(at, types.Integer)):
-            return None
-        count = n.literal_value
-        tup = types.UniTuple(a.dtype, count)
-
-        def codegen(context, builder, sig, args):
-            data = context.make_array(sig.args[0])(context, builder, args[0]).data
-            start = context.cast(builder, args[1], sig.args[1], types.intp)
-            out = context.get_constant_undef(tup)
-            for i in range(count):
-                ptr = builder.gep(data, [builder.add(start, ir.Constant(start.type, i))])
-                out = builder.insert_value(out, builder.load(ptr), i)
-            return out
-
-        return tup(a, at, n), codegen
-
-    @intrinsic
-    def store(typingctx, a, at, tup):
-        """a[at:at + len(tup)] = tup for a C-contiguous 1-d float array and a tuple of floats (a namedtuple's
-        fields): len(tup) straight stores, no bounds check; the inverse of ``block``."""
-        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and isinstance(at, types.Integer)
-                and isinstance(tup, types.BaseTuple) and all(t == a.dtype for t in tup.types)):
-            return None
-        count = len(tup.types)
-
-        def codegen(context, builder, sig, args):
-            data = context.make_array(sig.args[0])(context, builder, args[0]).data
-            start = context.cast(builder, args[1], sig.args[1], types.intp)
-            for i in range(count):
-                ptr = builder.gep(data, [builder.add(start, ir.Constant(start.type, i))])
-                builder.store(builder.extract_value(args[2], i), ptr)
-            return context.get_dummy_value()
-
-        return types.none(a, at, tup), codegen
-
-    @intrinsic
-    def padded(typingctx, tup, n):
-        """A tuple of floats (a namedtuple's fields) as n floats, zeros after its own; n a literal >= its length.
-        Gives the states of different laws one type (a dispatch by kind returns any of them)."""
-        if not (isinstance(tup, types.BaseTuple) and isinstance(n, types.IntegerLiteral)
-                and all(t == types.float64 for t in tup.types) and n.literal_value >= len(tup.types)):
-            return None
-        count, have = n.literal_value, len(tup.types)
-        out_t = types.UniTuple(types.float64, count)
-
-        def codegen(context, builder, sig, args):
-            out = context.get_constant_undef(out_t)
-            zero = context.get_constant(types.float64, 0.0)
-            for i in range(count):
-                out = builder.insert_value(out, builder.extract_value(args[0], i) if i < have else zero, i)
-            return out
-
-        return out_t(tup, n), codegen
 except ImportError:  # the Python engine runs without numba; the compiled engine says it is missing
     numba = None
 
     def njit(fn):
         fn.py_func = fn
         return fn
-
-    def block(a, at, n):
-        return tuple(a[at:at + n])
-
-    def store(a, at, tup):
-        a[at:at + len(tup)] = tup
-
-    def padded(tup, n):
-        return (*tup, *(0.0,) * (n - len(tup)))

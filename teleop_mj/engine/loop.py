@@ -23,7 +23,7 @@ from array import array
 
 import numpy as np
 
-from teleop_mj.control.plugins import ControllerError
+from teleop_mj.control.form import ControllerError
 from teleop_mj.engine.step import (WARNING_CHECK, ComputeDelay, Diverged, Sensors, channel_hint, check_state,
                                    check_warnings, log_row, next_row, run_result)
 from teleop_mj.errors import Interrupted, check_stop, show_traceback

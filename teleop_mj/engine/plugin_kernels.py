@@ -1,14 +1,19 @@
-"""A user's compiled law (teleop_mj.control.plugins.CompiledLaw) inside the compiled engine.
+"""The controller's blocks inside the compiled engine: every CompiledLaw and CompiledHalf (teleop_mj.control.form),
+the built-in controllers' (teleop_mj.control.tsm_blocks, tdpa_blocks) and a user's plugin alike.
 
-The user's ``step(c, x, m)`` is compiled once into a C function of a fixed signature,
+A block's functions are compiled into one C function of a fixed signature,
 
-    void plugin(const double *constants, double *state, const double *measurement, double *outputs)
+    void block(const double *constants, double *state, const double *input, double *outputs)
 
-(a numba ``cfunc`` wrapping it: the constants rebuilt from their flat floats into the user's (nested)
-tuple, the state an array over ``state``, the measurement a teleop_mj.control.plugins.Reading), and the
-kernels call it through its address, which the run stores in P's PLUGIN block with those of its
-constants and state. The engine's cached callback therefore never depends on the plugin: one cache
-serves every plugin, and the plugin's code is cached on its own, keyed on its sources (``key``).
+(a numba ``cfunc`` wrapping them: the constants rebuilt from their flat floats into the block's (nested)
+tuple, the state an array over ``state``, the input a Reading, or a half's mode and Local and remote
+payload), and the engine's loop calls it through its address, which the run stores in P's BLOCKS block
+with those of its constants and state. The loop's cached callback therefore never depends on a controller:
+it is compiled once, and each block is compiled on its own (``compile``), cached on the sources it
+reaches (``key``): an edit to a law recompiles only the blocks that reach it.
+
+``halves`` and ``network_row`` are the two-site wiring: send, carry, step, and the network's logged row,
+its widths declared by the halves (payload, log, energy: P's N_M, N_S, LOG_M, LOG_S, ENERGY).
 """
 
 from __future__ import annotations
@@ -16,27 +21,28 @@ from __future__ import annotations
 import hashlib
 import inspect
 import math
-import sys
 import time
-import types as pytypes
 from pathlib import Path
 
 import numpy as np
 
-from teleop_mj.control.plugins import OUTPUTS, REMOTE_MAX, CompiledHalf, Local, Reading, half_outputs, outputs
+from teleop_mj.control.form import HALF_OUTPUTS, OUTPUTS, REMOTE_MAX, Local, Reading, half_outputs, outputs
 from teleop_mj.engine import jitcache
 from teleop_mj.engine.jit import njit, numba
+from teleop_mj.engine.jitcache import sources
 from teleop_mj.laws import channel as channel_law
 
-# P's PLUGIN block: the addresses of the compiled step, its flat constants and its state (0: no plugin); for
-# two CompiledHalf, the master's at MASTER, the slave's at SLAVE, and their payloads' lengths
+# P's BLOCKS block: the addresses of a block's C function, its flat constants and its state: the centralised
+# law's at MASTER, or the master half's at MASTER and the slave's at SLAVE; what the halves declare: their
+# payloads' lengths N_M, N_S, their own network columns LOG_M, LOG_S, ENERGY 1 when both log their port's W
 FN, CONSTANTS, STATE = 0, 1, 2
-MASTER, SLAVE, N_M, N_S = 0, 3, 6, 7
-WIDTH = 8
-N_READING, N_OUT = len(Reading._fields), len(OUTPUTS)
-# a half's C function reads (mode: 0 send, 1 step; Local's fields; got; the remote payload, REMOTE_MAX floats)
-# and writes its payload (send) or (tau, saturated) (step) into REMOTE_MAX floats
-HALF_SEND, HALF_STEP, HALF_GOT, HALF_REMOTE = 0.0, 1.0, 1 + len(Local._fields), 2 + len(Local._fields)
+MASTER, SLAVE, N_M, N_S, LOG_M, LOG_S, ENERGY = 0, 3, 6, 7, 8, 9, 10
+WIDTH = 11
+N_READING, N_OUT, N_HALF_OUT = len(Reading._fields), len(OUTPUTS), len(HALF_OUTPUTS)
+# a half's C function reads (mode: 0 send, 1 step, 2 log; Local's fields; got; the remote payload, REMOTE_MAX
+# floats) and writes its payload (send), HALF_OUTPUTS (step) or its log values and W (log), REMOTE_MAX floats
+HALF_SEND, HALF_STEP, HALF_LOG = 0.0, 1.0, 2.0
+HALF_GOT, HALF_REMOTE = 1 + len(Local._fields), 2 + len(Local._fields)
 N_HALF_IN = HALF_REMOTE + REMOTE_MAX
 assert REMOTE_MAX == channel_law.PAYLOAD_MAX == 8  # held() reads 8 floats
 
@@ -113,20 +119,19 @@ if numba is not None:  # else only the Python engine runs a CompiledLaw (its ste
         return None
 
     @njit
-    def step(P, at, out, t, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e):
-        """The user's compiled law on one measurement: (tau_m, tau_s); u_P, u_F, d_P_hat, d_F_hat and
-        saturated into out[0:5]."""
-        r = call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
-                 (t, q_m, dq_m, q_s, dq_s, f_h, f_e, 1.0 if contact_h else 0.0, 1.0 if contact_e else 0.0), N_OUT)
-        out[0], out[1], out[2], out[3], out[4] = r[2], r[3], r[4], r[5], r[6]
-        return r[0], r[1]
+    def step(P, at, t, q_m, dq_m, q_s, dq_s, f_h, f_e, contact_h, contact_e):
+        """The centralised law's block on one measurement: the seven OUTPUTS (saturated 1.0 or 0.0)."""
+        return call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
+                    (t, q_m, dq_m, q_s, dq_s, f_h, f_e, 1.0 if contact_h else 0.0, 1.0 if contact_e else 0.0), N_OUT)
 
     @overload(half_outputs)
-    def _half_outputs(r):  # numba: a torque, or (tau, saturated)
+    def _half_outputs(r):  # numba: a torque, (tau, saturated), or the six HALF_OUTPUTS
+        if isinstance(r, types.BaseTuple) and len(r) == N_HALF_OUT:
+            return lambda r: (r[0], r[1], r[2], r[3], r[4], r[5])
         if isinstance(r, types.BaseTuple) and len(r) == 2:
-            return lambda r: (r[0], r[1])
+            return lambda r: (r[0], r[1], 0.0, 0.0, 0.0, 0.0)
         if isinstance(r, (types.Float, types.Integer)):
-            return lambda r: (r, 0.0)
+            return lambda r: (r, 0.0, 0.0, 0.0, 0.0, 0.0)
         return None
 
     @njit
@@ -138,10 +143,14 @@ if numba is not None:  # else only the Python engine runs a CompiledLaw (its ste
 
     @njit
     def half_step(P, at, t, q, dq, f, contact, remote, got):
-        """A CompiledHalf's step(): (tau, saturated) from its remote payload (REMOTE_MAX floats) and got."""
-        r = call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
-                 (HALF_STEP, t, q, dq, f, 1.0 if contact else 0.0, 1.0 if got else 0.0) + remote, 2)
-        return r[0], r[1]
+        """A CompiledHalf's step(): HALF_OUTPUTS from its remote payload (REMOTE_MAX floats) and got."""
+        return call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]),
+                    (HALF_STEP, t, q, dq, f, 1.0 if contact else 0.0, 1.0 if got else 0.0) + remote, N_HALF_OUT)
+
+    @njit
+    def half_log(P, at):
+        """A CompiledHalf's log(): its network columns' values and W, REMOTE_MAX floats (those past them 0)."""
+        return call(int(P[at + FN]), int(P[at + CONSTANTS]), int(P[at + STATE]), (HALF_LOG,), REMOTE_MAX)
     @njit
     def held(L):
         """The payload a link holds (teleop_mj.laws.channel), REMOTE_MAX floats (zeros before the first)."""
@@ -150,30 +159,54 @@ if numba is not None:  # else only the Python engine runs a CompiledLaw (its ste
 
     @njit
     def halves(P, at, RF, RB, j, t, q_m, dq_m, f_h, c_h, q_s, dq_s, f_e, c_e):
-        """TwoSites.step on two CompiledHalf: each sends, the links carry (RF master -> slave, RB back), each
-        steps on what it holds: (tau_m, tau_s, saturated)."""
+        """TwoSites.step on two halves: each sends, the links carry (RF master -> slave, RB back), each steps on
+        what it holds: (the master's HALF_OUTPUTS, the slave's, a packet held at the master, at the slave)."""
         channel_law.push(RF, j, half_send(P, at + MASTER, t, q_m, dq_m, f_h, c_h))
         channel_law.push(RB, j, half_send(P, at + SLAVE, t, q_s, dq_s, f_e, c_e))
         channel_law.pull(RB, j)
         channel_law.pull(RF, j)
-        tau_m, sat_m = half_step(P, at + MASTER, t, q_m, dq_m, f_h, c_h, held(RB), channel_law.held_step(RB) >= 0)
-        tau_s, sat_s = half_step(P, at + SLAVE, t, q_s, dq_s, f_e, c_e, held(RF), channel_law.held_step(RF) >= 0)
-        return tau_m, tau_s, 1.0 if (sat_m != 0.0 or sat_s != 0.0) else 0.0
+        have_m, have_s = channel_law.held_step(RB) >= 0, channel_law.held_step(RF) >= 0
+        r_m = half_step(P, at + MASTER, t, q_m, dq_m, f_h, c_h, held(RB), have_m)
+        r_s = half_step(P, at + SLAVE, t, q_s, dq_s, f_e, c_e, held(RF), have_s)
+        return r_m, r_s, have_m, have_s
 
     @njit
     def net_width(P, at):
-        """len(TwoSites.NETWORK_COLUMNS) of two CompiledHalf: 6 + both payloads."""
-        return 6 + int(P[at + N_M]) + int(P[at + N_S])
+        """len(TwoSites.NETWORK_COLUMNS) of two halves: 6, both payloads as received, both halves' own columns,
+        E_net when both log their port's energy."""
+        return 6 + int(P[at + N_M]) + int(P[at + N_S]) + int(P[at + LOG_M]) + int(P[at + LOG_S]) + int(P[at + ENERGY])
 
     @njit
-    def log_rx(P, at, NET, row, RF, RB, have_m, have_s):
-        """The remote payloads as received into NET[row:] (TwoSites.network_row): the slave's (at the master),
-        then the master's (at the slave); nan before the first."""
+    def network_row(P, at, NET, row, RF, RB, j, period, have_m, have_s):
+        """TwoSites.network_row into row ``row`` of NET: the held packets' ages (nan before the first), arrivals
+        and losses, the remote payloads as received (the slave's at the master, then the master's at the slave;
+        nan before the first), each half's own columns (log), and E_net = W_m + W_s."""
+        nan = math.nan
+        k = row * net_width(P, at)
+        NET[k] = float(channel_law.age_steps(RB, j)) * period if have_m else nan
+        NET[k + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
+        NET[k + 2], NET[k + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
+        NET[k + 4], NET[k + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
+        k += 6
         n_m, n_s, h = int(P[at + N_M]), int(P[at + N_S]), channel_law.HELD
         for i in range(n_s):
-            NET[row + i] = RB[h + i] if have_m else math.nan
+            NET[k + i] = RB[h + i] if have_m else nan
+        k += n_s
         for i in range(n_m):
-            NET[row + n_s + i] = RF[h + i] if have_s else math.nan
+            NET[k + i] = RF[h + i] if have_s else nan
+        k += n_m
+        energy = P[at + ENERGY] != 0.0
+        W = 0.0
+        for side, n_log in ((MASTER, int(P[at + LOG_M])), (SLAVE, int(P[at + LOG_S]))):
+            if n_log or energy:
+                v = half_log(P, at + side)
+                for i in range(n_log):
+                    NET[k + i] = v[i]
+                k += n_log
+                if energy:  # W_m + W_s, in that order
+                    W = v[n_log] if side == MASTER else W + v[n_log]
+        if energy:
+            NET[k] = W
 
 # ------------------------------------------------------------------ the constants: read from their flat floats
 def _constants_reader(ty):
@@ -210,102 +243,67 @@ def _wrapper(user_step, read, n_state):
     return plugin
 
 
-def _half_wrapper(user_send, user_step, read, n_state, n_send, n_remote):
-    """The C function around a CompiledHalf's send and step (mode HALF_SEND or HALF_STEP in its input)."""
+def no_log(c, x):
+    """The log of a half without network columns of its own."""
+    return ()
+
+
+def _half_wrapper(user_send, user_step, user_log, read, n_state, n_send, n_remote, n_log):
+    """The C function around a CompiledHalf's send, step and log (mode HALF_SEND, HALF_STEP or HALF_LOG)."""
     def half(c_ptr, x_ptr, i_ptr, o_ptr):
         c = read(c_ptr)
         x = carray(x_ptr, n_state)
-        local = Local(i_ptr[1], i_ptr[2], i_ptr[3], i_ptr[4], i_ptr[5] != 0.0)
         if i_ptr[0] == HALF_SEND:
-            store(o_ptr, user_send(c, x, local), n_send)
+            store(o_ptr, user_send(c, x, Local(i_ptr[1], i_ptr[2], i_ptr[3], i_ptr[4], i_ptr[5] != 0.0)), n_send)
+        elif i_ptr[0] == HALF_STEP:
+            r = half_outputs(user_step(c, x, Local(i_ptr[1], i_ptr[2], i_ptr[3], i_ptr[4], i_ptr[5] != 0.0),
+                                       load(i_ptr, HALF_REMOTE, n_remote), i_ptr[HALF_GOT] != 0.0))
+            o_ptr[0] = r[0]
+            o_ptr[1] = 1.0 if r[1] else 0.0
+            o_ptr[2], o_ptr[3], o_ptr[4], o_ptr[5] = r[2], r[3], r[4], r[5]
         else:
-            tau, sat = half_outputs(user_step(c, x, local, load(i_ptr, HALF_REMOTE, n_remote), i_ptr[HALF_GOT] != 0.0))
-            o_ptr[0] = tau
-            o_ptr[1] = 1.0 if sat else 0.0
+            store(o_ptr, user_log(c, x), n_log)
     return half
 
 
-# ------------------------------------------------------------------ the cache key: the plugin's sources
-def sources(fn) -> list[Path]:
-    """The source files of ``fn`` and of every function and module it reaches through its globals (the
-    plugin's file, what it imports from teleop_mj.laws, a helper file of the user's), sorted."""
-    seen: set[int] = set()
-    files: set[Path] = set()
-
-    def visit(obj):
-        obj = getattr(obj, "py_func", obj)  # a numba dispatcher: its Python function
-        if id(obj) in seen:
-            return
-        seen.add(id(obj))
-        if isinstance(obj, pytypes.ModuleType):
-            f = getattr(obj, "__file__", None)
-            if f and not _installed(f):
-                files.add(Path(f).resolve())
-                for v in list(vars(obj).values()):
-                    if isinstance(v, pytypes.FunctionType) or hasattr(v, "py_func"):
-                        visit(v)
-            return
-        if not isinstance(obj, pytypes.FunctionType):
-            return
-        f = inspect.getsourcefile(obj)
-        if f is None or _installed(f):
-            return
-        files.add(Path(f).resolve())
-        code, g = obj.__code__, obj.__globals__
-        names = set(code.co_names)
-        for const in code.co_consts:  # nested functions and comprehensions
-            if isinstance(const, pytypes.CodeType):
-                names |= set(const.co_names)
-        for name in names:
-            if name in g:
-                visit(g[name])
-        for cell in obj.__closure__ or ():
-            try:
-                visit(cell.cell_contents)
-            except ValueError:  # an empty cell
-                pass
-
-    visit(fn)
-    return sorted(files)
-
-
-def _installed(f: str) -> bool:
-    """A file of the standard library or of a third-party package (numpy, numba): not the user's code."""
-    p = str(Path(f).resolve())
-    return "site-packages" in p and "teleop_mj" not in p or p.startswith(sys.base_prefix + "/lib")
-
-
 def _functions(plugin) -> tuple:
-    """The user's functions a plugin compiles: (step,) of a CompiledLaw, (send, step) of a CompiledHalf."""
-    if isinstance(plugin, CompiledHalf):
-        return plugin.send_fn, plugin.law.step_fn
+    """The functions a block compiles: (step,) of a CompiledLaw, (send, step, log) of a CompiledHalf."""
+    if plugin.BLOCK == "half":
+        return plugin.send_fn, plugin.law.step_fn, plugin.log_fn or no_log
     return (plugin.step_fn,)
 
 
+# what every block's C function is made of besides its own functions: the form (Reading, Local), the moves
+# (block, store), this wrapper and the constants' reader, jitable
+ABI = ("control/form.py", "control/arrays.py", "engine/plugin_kernels.py", "laws/__init__.py")
+
+
 def key(plugin) -> str:
-    """sha256 (16 hex digits) of what a plugin's compiled code is made of: its functions' sources (and theirs,
-    ``sources``), teleop_mj/control/plugins.py (the form), the engine's key (teleop_mj.engine.jitcache.KEY: the laws and the kernels), the functions'
-    names, the constants' types, the state's length and, for a half, the payloads' lengths."""
-    h = hashlib.sha256(jitcache.KEY.encode())
-    h.update(Path(inspect.getfile(Reading)).read_bytes())  # the form itself: Reading, Local (control/plugins.py)
-    law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
+    """sha256 (16 hex digits) of what a block's compiled code is made of: its functions' sources (and theirs,
+    teleop_mj.engine.jitcache.sources), the ABI files, the functions' names, the constants' types, the state's
+    length and, for a half, the payloads' and its log's lengths. Nothing else: an edit elsewhere (another law,
+    the loop) leaves it."""
+    law = plugin.law if plugin.BLOCK == "half" else plugin
     fns = [getattr(f, "py_func", f) for f in _functions(plugin)]
-    for path in sorted({p for f in fns for p in sources(f)}):
-        h.update(f"{path}\0".encode())
-        h.update(path.read_bytes())
+    files = sorted({p for f in fns for p in sources(f)} | {jitcache.PACKAGE / f for f in ABI})
+    h = hashlib.sha256(jitcache.digest(files).encode())
     h.update(f"{[f.__qualname__ for f in fns]}\0{numba.typeof(law.constants)}\0{len(law.state)}".encode())
-    if isinstance(plugin, CompiledHalf):
-        h.update(f"\0half {len(plugin.PAYLOAD)} {len(plugin.remote_zeros)}".encode())
+    if plugin.BLOCK == "half":
+        h.update(f"\0half {len(plugin.PAYLOAD)} {len(plugin.remote_zeros)} {_n_log(plugin)}".encode())
     return h.hexdigest()[:16]
+
+
+def _n_log(half) -> int:
+    return len(half.log_names) + half.energy
 
 
 _COMPILED: dict = {}
 
 
 def compile(plugin):
-    """(the C function of a CompiledLaw or a CompiledHalf, {"plugin_jit": "compiled" | "cached" | "loaded", "plugin_key": key,
-    "plugin_compile_s": seconds to compile or load it}), memoised in the process; ValueError (one line naming the plugin's file and what to fix) when numba
-    cannot compile it."""
+    """(the C function of a CompiledLaw or a CompiledHalf, {"plugin_jit": "compiled" | "cached" | "loaded",
+    "plugin_key": key, "plugin_compile_s": seconds to compile or load it}), memoised in the process; ValueError
+    (one line naming the plugin's file and what to fix) when numba cannot compile it."""
     from numba.core import caching, errors
     from numba.core.ccallback import CFunc
 
@@ -313,10 +311,10 @@ def compile(plugin):
     k = key(plugin)
     if k in _COMPILED:
         return _COMPILED[k], {"plugin_jit": "loaded", "plugin_key": k, "plugin_compile_s": 0.0}
-    law = plugin.law if isinstance(plugin, CompiledHalf) else plugin
+    law = plugin.law if plugin.BLOCK == "half" else plugin
     read = _constants_reader(numba.typeof(law.constants))
     jitted = [f if hasattr(f, "py_func") else numba.njit(error_model="numpy")(f) for f in _functions(plugin)]
-    if isinstance(plugin, CompiledHalf):
+    if plugin.BLOCK == "half":
         n = len(plugin.PAYLOAD)
         try:  # what send() returns, typed as the C function will call it: PAYLOAD's length, else a clear line
             args = (numba.typeof(law.constants), types.Array(types.float64, 1, "C"),
@@ -330,15 +328,17 @@ def compile(plugin):
             raise ValueError(f"compiled plugin {law.file}: the {plugin.side} half's"
                              f" {getattr(plugin.send_fn, '__qualname__', 'send')}() returns {got} where its PAYLOAD"
                              f" names {n} ({', '.join(plugin.PAYLOAD)}): return a tuple of {n} numbers")
-        fn = _half_wrapper(*jitted, read, len(law.state), n, len(plugin.remote_zeros))
+        fn = _half_wrapper(*jitted, read, len(law.state), n, len(plugin.remote_zeros), _n_log(plugin))
     else:
         fn = _wrapper(*jitted, read, len(law.state))
+    where = _writable(jitcache.blocks_dir())
 
     class PluginCache(caching.FunctionCache):
-        """numba's cache of this plugin's C function: its own files, named and keyed by ``key``."""
+        """numba's cache of this block's C function: its own files, named and keyed by ``key``."""
 
         def __init__(self, py_func):
             super().__init__(py_func)
+            self._cache_path = str(where)
             self._cache_file = caching.IndexDataCacheFile(cache_path=self._cache_path, filename_base=f"plugin-{k}",
                                                           source_stamp=k)
 
@@ -363,13 +363,24 @@ def compile(plugin):
                 "plugin_compile_s": time.perf_counter() - t0}
 
 
+def _writable(path: Path) -> Path:
+    """``path``, created; else ~/.cache/teleop_mj/blocks when it cannot be."""
+    for p in (path, Path.home() / ".cache" / "teleop_mj" / "blocks"):
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+            return p
+        except OSError:
+            continue
+    return path
+
+
 def compile_error(plugin, exc) -> str:
     """One line: which plugin's functions numba cannot compile, where, why, and what to do."""
     import re
 
     text = str(exc)
-    fns = [getattr(f, "py_func", f) for f in _functions(plugin)]
-    file = inspect.getsourcefile(fns[-1])
+    fns = [getattr(f, "py_func", f) for f in _functions(plugin) if f is not no_log]
+    file = inspect.getsourcefile(fns[-1] if len(fns) < 3 else fns[1])  # the step's
     where = ""
     for m in re.finditer(r'File "([^"]+)", line (\d+)', text):
         if Path(m.group(1)).resolve() == Path(file).resolve():

@@ -24,14 +24,16 @@ try:
     import numba
     from numba.extending import overload, register_jitable
 
-    def jitable(fn=None, *, inline="always"):
+    def jitable(fn=None, *, inline="never"):
         """Mark ``fn`` as compilable into numba kernels; Python calls it unchanged. error_model="numpy": IEEE
         division, as the kernels (no zero checks, and no exception paths that keep numba from optimising).
 
-        inline="never" leaves the inlining to LLVM: numba 0.68's own inlining ("always") miscompiles a
-        function called twice in one kernel with a conditional expression (``x if c else y``) among its
-        arguments (the second call is dropped); teleop_mj.laws.channel, whose push takes such payloads,
-        uses "never" (tests/test_channel_law.py holds the case)."""
+        inline="never" (the default) leaves the inlining to LLVM, which inlines the same code at a fraction of
+        the compile time: numba's own inlining ("always") re-types the whole callee at every call site (the
+        paper's law took 17 s to compile that way, 3 s this way), and numba 0.68's miscompiles a function called
+        twice in one kernel with a conditional expression (``x if c else y``) among its arguments (the second
+        call is dropped; tests/test_channel_law.py holds the case). Floating point is the same either way: no
+        fastmath, no contraction."""
         if fn is None:
             return lambda f: jitable(f, inline=inline)
         return register_jitable(error_model="numpy", inline=inline)(fn)
@@ -45,5 +47,5 @@ try:
 except ImportError:  # the Python engine runs without numba
     numba = None
 
-    def jitable(fn=None, *, inline="always"):
+    def jitable(fn=None, *, inline="never"):
         return (lambda f: f) if fn is None else fn

@@ -107,6 +107,15 @@ class TDPA:
         self.saturated = self.half.saturated
         return tau
 
+    def compiled(self):
+        """This half with its port in the compiled form (teleop_mj.control.tdpa_blocks.half), at reset; None for
+        a half without a law of teleop_mj.laws.architectures (a user's Python half)."""
+        if not hasattr(self.half, "KIND"):
+            return None
+        from teleop_mj.control import tdpa_blocks
+
+        return tdpa_blocks.half(self)
+
     def log_values(self) -> tuple:
         inner = tuple(self.half.log_values()) if hasattr(self.half, "log_values") else ()
         p = self.port.state
