@@ -138,6 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
     ctl = sub.add_parser("controllers", help="list every controller with one line on what it is and how it runs"
                          " (compiled or Python), and installed plugins")
     ctl.add_argument("specs", nargs="*", metavar="SPEC", help="your own controllers (file.py:factory) to list too")
+    ctl.add_argument("--diagram", metavar="NAME", help="print the diagram of a run of controller NAME (its blocks,"
+                     " their ports and the wires between them) on --scenario with --set")
+    ctl.add_argument("--scenario", default="lift", metavar="NAME|FILE", help="the scenario of --diagram (default lift)")
+    ctl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     from teleop_mj.analysis import command as transparency_command
     from teleop_mj.analysis import margin as margin_command
     from teleop_mj.analysis import tradeoff as tradeoff_command
@@ -291,6 +295,10 @@ def main(argv: list[str] | None = None) -> int:
             print(scenario_mod.describe())
             return EXIT_OK
         if args.command == "controllers":
+            if args.diagram:
+                sc = scenario_mod.load(args.scenario).replace(scenario_mod.parse_set(args.set), from_text=True)
+                print(engine.diagram(args.diagram, sc).text())
+                return EXIT_OK
             print(registry.describe(engine.form, tuple(args.specs)))
             return EXIT_OK
         _import_mujoco()

@@ -5,11 +5,11 @@ import math
 import pytest
 
 from teleop_mj import metrics
-from teleop_mj.control.architectures import ARCHITECTURES, ArchGains, make_sites
+from teleop_mj.control.architectures import ARCHITECTURES, make_sites
 from teleop_mj.control.controller import Measurement
 from teleop_mj.control.sites import LocalReading, TwoSites
 from teleop_mj.network.channel import Link
-from teleop_mj.params import Nominal
+from teleop_mj.params import Coupling, Nominal, Wave
 from teleop_mj.scenario import preset
 from teleop_mj.engine import simulate
 
@@ -18,7 +18,7 @@ N = Nominal()
 
 
 def sites(name, gains=None, *, delay=0.0, tdpa=False):
-    m, s = make_sites(name, gains or ArchGains(), l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=500.0,
+    m, s = make_sites(name, gains or Coupling(), l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=500.0,
                       nominal=N, tdpa=tdpa)
     link = lambda: Link(delay=delay, jitter=0.0, loss=0.0, every=1, period=DT)  # noqa: E731
     return TwoSites(m, s, forward=link(), backward=link(), name=name)
@@ -49,7 +49,7 @@ def nominal_rig(ts, *, F_hand, wall, K_w=2e5, D_w=2e3, seconds=4.0):
 
 def test_pp_coupling_force_closed_form():
     """pp: the slave's PD spring K_s (s_m / alpha - s_s) + D_s (ds_m / alpha - ds_s), the master feels beta of it."""
-    g = ArchGains()
+    g = Coupling()
     ts = sites("pp", g)
     m, s = ts.master.half, ts.slave.half
     lm, ls = LocalReading(q=0.02, dq=0.01, f=-5.0), LocalReading(q=0.15, dq=0.03, f=300.0)
@@ -67,12 +67,12 @@ def test_pp_coupling_force_closed_form():
 def test_pp_rigid_wall_steady_state():
     """pp against a stiff wall: f_h = -beta f_e and s_m - alpha s_s = alpha f_e / K_s (the spring's stretch);
     with K_s -> large the limiting case s_m = alpha s_s."""
-    g = ArchGains()
+    g = Coupling()
     s_m, s_s, f_h, f_e = nominal_rig(sites("pp", g), F_hand=10.0, wall=0.05)
     assert f_e == pytest.approx(10.0 / BETA, rel=1e-4)
     assert f_h / f_e == pytest.approx(-BETA, rel=1e-4)
     assert s_m - ALPHA * s_s == pytest.approx(ALPHA * f_e / g.K_s, rel=1e-3)
-    stiff = ArchGains(K_s=10 * g.K_s, D_s=math.sqrt(10) * g.D_s)
+    stiff = Coupling(K_s=10 * g.K_s, D_s=math.sqrt(10) * g.D_s)
     s_m, s_s, _, _ = nominal_rig(sites("pp", stiff), F_hand=10.0, wall=0.05)
     assert abs(s_m - ALPHA * s_s) < 0.11 * ALPHA * f_e / g.K_s
 
@@ -86,7 +86,7 @@ def test_pf_static_force_reflection():
     assert f_h / f_e == pytest.approx(-BETA, rel=1e-6)
     assert s_m - ALPHA * s_s == pytest.approx(0.0, abs=1e-8)
     # without the feedforward the PD carries the load: s_s lags by f_e / K_s
-    g = ArchGains(k_ff=0.0)
+    g = Coupling(k_ff=0.0)
     s_m, s_s, f_h, f_e = nominal_rig(sites("pf", g), F_hand=10.0, wall=0.05, K_w=2e4)
     assert s_m / ALPHA - s_s == pytest.approx(f_e / g.K_s, rel=1e-3)
 
@@ -114,9 +114,9 @@ def test_free_motion_zero_force_rests():
 
 def test_gains_checked():
     with pytest.raises(ValueError, match="wave.b"):
-        ArchGains(b=0.0)
+        Wave(b=0.0)
     with pytest.raises(ValueError, match="K_s"):
-        ArchGains(K_s=-1.0)
+        Coupling(K_s=-1.0)
     with pytest.raises(ValueError, match="unknown architecture"):
         make_sites("xx", l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=500.0, nominal=N)
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from teleop_mj.analysis.spectra import welch
-from teleop_mj.control.architectures import ArchGains, make_sites
+from teleop_mj.control.architectures import make_sites
+from teleop_mj.params import Coupling
 from teleop_mj.control.controller import Measurement
-from teleop_mj.control.registry import links
+from teleop_mj.network.channel import links
 from teleop_mj.control.sites import LocalReading, PaperSite, TwoSites
 from teleop_mj.network.channel import Link
 from teleop_mj.params import Nominal
@@ -173,7 +174,7 @@ def test_jitter_and_loss_are_independent_draws():
 
 ALPHA, BETA, L, DT = 0.2, 0.04, 0.5, 1e-4
 NOM = Nominal()
-G = ArchGains(dv_max=0.05)  # the caps are off by default; set, they must be the half's own (passivity.a_max = 1 below)
+G = Coupling(dv_max=0.05)  # the caps are off by default; set, they must be the half's own (passivity.a_max = 1 below)
 
 # (architecture, side): a local reading and a remote payload (without E_in) held constant, for which the port
 # gives out energy every step while the other side reports none: its passivity controller must act.
@@ -390,7 +391,7 @@ def test_4ch_acceleration_term_from_the_received_velocity(side):
     c = 1e-4
 
     def forces(z):
-        m, s = make_sites("4ch", ArchGains(z=z), l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=1e9,
+        m, s = make_sites("4ch", Coupling(z=z), l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=1e9,
                           nominal=NOM, observe=False)
         h = m if side == "master" else s
         out = []

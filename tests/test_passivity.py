@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from teleop_mj.control.architectures import ArchGains, make_sites
+from teleop_mj.control.architectures import make_sites
+from teleop_mj.params import Coupling
 from teleop_mj.control.sites import LocalReading, TwoSites
 from teleop_mj.network.channel import Link
 from teleop_mj.network.passivity import TDPA, PassivityPort, split
@@ -144,7 +145,7 @@ class Recorder:
 def rig(name, *, round_trip, tdpa, duration):
     sc = preset("lift").replace({"sim.duration": duration})
     T = sc.sim.dt * sc.sim.steps_per_control
-    m, s = make_sites(name, ArchGains(), l_m=0.5, l_s=0.5, alpha=sc.teleop.alpha, beta=sc.teleop.beta, period=T,
+    m, s = make_sites(name, Coupling(), l_m=0.5, l_s=0.5, alpha=sc.teleop.alpha, beta=sc.teleop.beta, period=T,
                       tau_max=sc.teleop.tau_max, nominal=sc.nominal, tdpa=tdpa)
     link = lambda: Link(delay=round_trip / 2, jitter=0.0, loss=0.0, every=1, period=T)  # noqa: E731
     rec = Recorder(TwoSites(m, s, forward=link(), backward=link(), name=name))

@@ -10,12 +10,11 @@ attributes. ``make_sites`` wraps both halves in their TDPA ports (teleop_mj.netw
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 
 from teleop_mj.laws import architectures as law
 from teleop_mj.network.passivity import TDPA
 from teleop_mj.network.wave import check_impedance
-from teleop_mj.params import Nominal
+from teleop_mj.params import Coupling, Nominal, Wave
 
 ARCHITECTURES = {
     "pp": "position-position: a PD spring between s_m / alpha and s_s at the slave, its force x beta to the master",
@@ -25,37 +24,6 @@ ARCHITECTURES = {
 }
 
 
-@dataclass(frozen=True)
-class ArchGains:
-    """Gains of the classic architectures (tip coordinates, physical units of that side unless said).
-
-    Defaults for the nominal levers of Sect. 4.1 (tip masses m_m = a_mn / l_m^2 = 20 kg, m_s = a_sn /
-    l_s^2 = 40 kg at l = 0.5 m) at the 1e-4 s control period.
-    """
-
-    K_s: float = 36000.0  # N/m: slave PD stiffness, m_s w^2 with w = 30 rad/s (~5 Hz, well above the operator's path)
-    D_s: float = 2400.0  # N s/m: slave PD damping, 2 zeta m_s w with zeta = 1
-    K_m: float = 18000.0  # N/m: 4ch master PD C_m, m_m w^2 (the same bandwidth as C_s: both error equations agree)
-    D_m: float = 1200.0  # N s/m: 4ch master PD damping, 2 m_m w
-    B_m: float = 150.0  # N s/m: master local damper: ~critical for the operator mode (hand 2 b_h = 202 N/m on ~44 kg)
-    k_ff: float = 1.0  # -: fraction of the slave's measured f_e fed forward (pf, wave; 4ch uses 1 - C_3)
-    C_2: float = 1.0  # -: 4ch weight of the remote f_e at the master (C_6 = C_2 - 1 on the local hand force)
-    C_3: float = 1.0  # -: 4ch weight of the remote hand force at the slave (1 - C_3 on the local f_e)
-    z: float = 0.0  # -: 4ch scale of the Z_m, Z_s (remote acceleration) terms (0: dropped, see the module notes)
-    a_filter: float = 2e-3  # s: 4ch time constant of the low-pass on the remote accelerations
-    b: float = 500.0  # N s/m (master side): wave impedance, ~ the slave PD's damping beta D_s / alpha = 480
-    dv_max: float = 0.0  # m/s (master side): TDPA admittance controller's largest velocity correction (0: no cap)
-
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"architecture gain {f.name} = {v!r}: must be a finite number")
-            if f.name in ("K_s", "D_s", "K_m", "D_m", "B_m", "a_filter", "dv_max", "k_ff", "C_2", "C_3", "z") and v < 0:
-                raise ValueError(f"architecture gain {f.name} = {v!r}: must be >= 0")
-        check_impedance(self.b)
-
-
 class _Half:
     """A half of kind KIND (teleop_mj.laws.architectures: its STATE and KIND_send, KIND_port, KIND_step),
     with its side's constants ``c``; ``RX`` floats are the other side's payload before TDPA's E_in."""
@@ -63,10 +31,10 @@ class _Half:
     PORT_KIND = "impedance"
 
     def __init__(self, side: str, *, l_m: float, l_s: float, alpha: float, beta: float, period: float,
-                 tau_max: float, nominal: Nominal, gains: ArchGains):
+                 tau_max: float, nominal: Nominal, gains: Coupling, b: float):
         self.side, self.alpha, self.beta, self.T, self.tau_max, self.g = side, alpha, beta, period, tau_max, gains
         self.c = c = law.constants(side, l_m=l_m, l_s=l_s, alpha=alpha, beta=beta, period=period, tau_max=tau_max,
-                                   nominal=nominal, gains=gains)
+                                   nominal=nominal, gains=gains, b=b)
         self.l, self.m_tip = c.l, c.m_tip  # m; kg: nominal tip mass
         self.a_n = nominal.a_mn if side == "master" else nominal.a_sn
         scale = 1.0 if side == "master" else beta / alpha  # channel force per tip force
@@ -193,10 +161,11 @@ _HALVES = {"pp": (ForceMaster, PPSlave), "pf": (ForceMaster, PFSlave),
 PAPER_METHODS = ("endob", "ndob", "baseline")
 
 
-def make_sites(name: str, gains: ArchGains | None = None, *, l_m: float, l_s: float, alpha: float, beta: float,
-               period: float, tau_max: float, nominal: Nominal, tdpa: bool = False, observe: bool = True,
+def make_sites(name: str, gains: Coupling | None = None, *, b: float = Wave().b, l_m: float, l_s: float, alpha: float,
+               beta: float, period: float, tau_max: float, nominal: Nominal, tdpa: bool = False, observe: bool = True,
                a_max: float = 0.0, drift_tau: float = 0.0):
-    """(master half, slave half) of architecture ``name`` (``ARCHITECTURES``), for TwoSites.
+    """(master half, slave half) of architecture ``name`` (``ARCHITECTURES``), for TwoSites: ``gains`` the
+    scenario's [coupling] (teleop_mj.params.Coupling, its defaults when None), ``b`` its wave.b [N s/m].
 
     ``observe``: wrap both halves in passivity observers (E_in, E_out, W logged; E_net in TwoSites);
     ``tdpa``: let their passivity controllers act too. The paper's methods have no power port.
@@ -212,9 +181,9 @@ def make_sites(name: str, gains: ArchGains | None = None, *, l_m: float, l_s: fl
                          " teleop_mj.control.sites.PaperSite, not make_sites")
     if name not in _HALVES:
         raise ValueError(f"unknown architecture {name!r}: choose one of {', '.join(ARCHITECTURES)}")
-    gains = gains if gains is not None else ArchGains()
+    gains = gains if gains is not None else Coupling()
     kw = dict(l_m=l_m, l_s=l_s, alpha=alpha, beta=beta, period=period, tau_max=tau_max, nominal=nominal,
-              gains=gains)
+              gains=gains, b=check_impedance(b))
     M, S = _HALVES[name]
     master, slave = M("master", **kw), S("slave", **kw)
     if drift_tau > 0 and name not in ("pp", "pf"):

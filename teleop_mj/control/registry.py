@@ -8,22 +8,23 @@ both give the same arrays at zero delay. Their causal splits (teleop_mj.control.
 
 from __future__ import annotations
 
-import numpy as np
-
-import dataclasses
-
 from teleop_mj.control import plugins
-from teleop_mj.control.architectures import ARCHITECTURES, ArchGains, make_sites
+from teleop_mj.control.architectures import ARCHITECTURES, make_sites
 from teleop_mj.control.controller import METHODS, make_controller
 from teleop_mj.control.sites import SPLITS, AppliedSite, PaperSite, TwoSites
-from teleop_mj.network.channel import Link
+from teleop_mj.network.channel import links, packet_every  # noqa: F401 (the network builds the links)
 
-CONTROLLERS: dict[str, str] = {**METHODS, **{n: doc for n, (_, doc) in SPLITS.items()}, **ARCHITECTURES}
+# every built-in controller: name -> one line on what it is, and name -> its builder
+# builder(scenario, *, l_m, l_s, dt, seed) -> a controller (teleop_mj.control.controller's kind, or TwoSites)
+CONTROLLERS: dict[str, str] = {}
+BUILDERS: dict = {}
 
 
-def gains(scenario) -> ArchGains:
-    """The classic architectures' gains from the scenario's [coupling] and [wave] sections."""
-    return ArchGains(**dataclasses.asdict(scenario.coupling), b=scenario.wave.b)
+def register(name: str, doc: str, builder) -> None:
+    """Make ``name`` a built-in controller: ``builder(scenario, *, l_m, l_s, dt, seed)`` builds it for a run (its
+    compiled form: the object's ``compiled()``, teleop_mj.control.form)."""
+    CONTROLLERS[name] = doc
+    BUILDERS[name] = builder
 
 
 def drift_tau(scenario) -> float:
@@ -32,26 +33,60 @@ def drift_tau(scenario) -> float:
     return ps.drift_tau if ps.drift_comp else 0.0
 
 
-def links(scenario, *, period: float, seed: int) -> tuple[Link, Link]:
-    """(forward master -> slave, backward slave -> master) links of the scenario's channel.
-
-    Each link draws from its own stream of the run's seed, so the sensor noise (seeded by ``seed``
-    alone) is the same with or without a channel.
-    """
-    ch = scenario.channel
-    every = packet_every(scenario)
-    return (Link(delay=ch.delay, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
-                 rng=np.random.default_rng([seed, 1])),
-            Link(delay=ch.back, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
-                 rng=np.random.default_rng([seed, 2])))
+def two_sites(master, slave, scenario, *, name: str, dt: float, seed: int) -> TwoSites:
+    """Two halves joined by the scenario's channel (the links: teleop_mj.network.channel.links)."""
+    forward, backward = links(scenario, period=dt, seed=seed)
+    return TwoSites(master, slave, forward=forward, backward=backward, name=name)
 
 
-def packet_every(scenario) -> int:
-    """Control steps between packets: control rate / channel.rate_hz (1 when rate_hz is 0)."""
-    rate = scenario.channel.rate_hz
-    if rate == 0:
-        return 1
-    return int(round(1.0 / (rate * scenario.sim.dt * scenario.sim.steps_per_control)))
+def _no_tdpa(name: str, scenario) -> None:
+    if scenario.passivity.tdpa:
+        raise ValueError(f"passivity.tdpa = true with controller {name!r}: the paper's method exchanges"
+                         " positions and forces, not a power pair at a port (its torques invert a model);"
+                         " use TDPA with pp, pf, 4ch or wave, or set passivity.tdpa = false")
+
+
+def paper(method: str):
+    """The builder of one of the paper's METHODS: centralised on a wire, else two PaperSite halves."""
+    def builder(scenario, *, l_m, l_s, dt, seed):
+        _no_tdpa(method, scenario)
+        if scenario.channel.is_wire:
+            return make_controller(method, scenario, l_m=l_m, l_s=l_s, dt=dt)
+        return two_sites(*(PaperSite(side, make_controller(method, scenario, l_m=l_m, l_s=l_s, dt=dt))
+                           for side in ("master", "slave")), scenario, name=method, dt=dt, seed=seed)
+    return builder
+
+
+def applied(name: str):
+    """The builder of a causal split (SPLITS): always two AppliedSite halves (on a wire, the centralised run bit
+    for bit)."""
+    method = SPLITS[name][0]
+
+    def builder(scenario, *, l_m, l_s, dt, seed):
+        _no_tdpa(name, scenario)
+        return two_sites(*(AppliedSite(side, make_controller(method, scenario, l_m=l_m, l_s=l_s, dt=dt, defer=True))
+                           for side in ("master", "slave")), scenario, name=name, dt=dt, seed=seed)
+    return builder
+
+
+def architecture(name: str):
+    """The builder of a classic architecture: two halves, their ports watched by passivity observers (TDPA acts
+    if asked)."""
+    def builder(scenario, *, l_m, l_s, dt, seed):
+        tp, ps = scenario.teleop, scenario.passivity
+        master, slave = make_sites(name, scenario.coupling, b=scenario.wave.b, l_m=l_m, l_s=l_s, alpha=tp.alpha,
+                                   beta=tp.beta, period=dt, tau_max=tp.tau_max, nominal=scenario.nominal,
+                                   tdpa=ps.tdpa, a_max=ps.a_max, drift_tau=drift_tau(scenario))
+        return two_sites(master, slave, scenario, name=name, dt=dt, seed=seed)
+    return builder
+
+
+for _name, _doc in METHODS.items():
+    register(_name, _doc, paper(_name))
+for _name, (_, _doc) in SPLITS.items():
+    register(_name, _doc, applied(_name))
+for _name, _doc in ARCHITECTURES.items():
+    register(_name, _doc, architecture(_name))
 
 
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
@@ -63,46 +98,24 @@ def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int =
         raise ValueError(f"passivity.drift_comp = true with controller {name!r}: only the pp and pf slaves track the"
                          " master's position, which drift compensation returns them to; set passivity.drift_comp ="
                          " false")
-    if name not in CONTROLLERS:
-        if not plugins.is_spec(name):
-            raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}, an installed"
-                             " plugin, or module:factory / file.py:factory (see `teleop-mj controllers`)")
-        made = plugins.make(name, scenario, l_m=l_m, l_s=l_s, dt=dt)
-        if isinstance(made, tuple):
-            if scenario.passivity.tdpa:
-                made = plugins.with_tdpa(name, made, period=dt, a_max=scenario.passivity.a_max)
-            forward, backward = links(scenario, period=dt, seed=seed)
-            return TwoSites(*made, forward=forward, backward=backward, name=name)
-        if not scenario.channel.is_wire:
-            raise ValueError(f"controller {name!r} is centralised (one step() for both sites) and cannot run over"
-                             " the network channel: return two site halves (master, slave) from its factory, or set"
-                             " channel.* to 0")
+    if name in BUILDERS:
+        return BUILDERS[name](scenario, l_m=l_m, l_s=l_s, dt=dt, seed=seed)
+    if not plugins.is_spec(name):
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}, an installed"
+                         " plugin, or module:factory / file.py:factory (see `teleop-mj controllers`)")
+    made = plugins.make(name, scenario, l_m=l_m, l_s=l_s, dt=dt)
+    if isinstance(made, tuple):
         if scenario.passivity.tdpa:
-            raise ValueError(f"passivity.tdpa = true with controller {name!r}: TDPA needs two site halves with power"
-                             " ports; set passivity.tdpa = false")
-        return made
-    if name in METHODS or name in SPLITS:
-        if scenario.passivity.tdpa:
-            raise ValueError(f"passivity.tdpa = true with controller {name!r}: the paper's method exchanges"
-                             " positions and forces, not a power pair at a port (its torques invert a model);"
-                             " use TDPA with pp, pf, 4ch or wave, or set passivity.tdpa = false")
-        forward, backward = links(scenario, period=dt, seed=seed)
-        if name in SPLITS:  # always two sites, a wire included (where it is the centralised run bit for bit)
-            method = SPLITS[name][0]
-            return TwoSites(*(AppliedSite(side, make_controller(method, scenario, l_m=l_m, l_s=l_s, dt=dt, defer=True))
-                              for side in ("master", "slave")), forward=forward, backward=backward, name=name)
-        if scenario.channel.is_wire:
-            return make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)
-        return TwoSites(PaperSite("master", make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)),
-                        PaperSite("slave", make_controller(name, scenario, l_m=l_m, l_s=l_s, dt=dt)),
-                        forward=forward, backward=backward, name=name)
-    # a classic architecture: two site halves, their ports watched by passivity observers (TDPA acts if asked)
-    master, slave = make_sites(name, gains(scenario), l_m=l_m, l_s=l_s, alpha=scenario.teleop.alpha,
-                               beta=scenario.teleop.beta, period=dt, tau_max=scenario.teleop.tau_max,
-                               nominal=scenario.nominal, tdpa=scenario.passivity.tdpa,
-                               a_max=scenario.passivity.a_max, drift_tau=drift_tau(scenario))
-    forward, backward = links(scenario, period=dt, seed=seed)
-    return TwoSites(master, slave, forward=forward, backward=backward, name=name)
+            made = plugins.with_tdpa(name, made, period=dt, a_max=scenario.passivity.a_max)
+        return two_sites(*made, scenario, name=name, dt=dt, seed=seed)
+    if not scenario.channel.is_wire:
+        raise ValueError(f"controller {name!r} is centralised (one step() for both sites) and cannot run over"
+                         " the network channel: return two site halves (master, slave) from its factory, or set"
+                         " channel.* to 0")
+    if scenario.passivity.tdpa:
+        raise ValueError(f"passivity.tdpa = true with controller {name!r}: TDPA needs two site halves with power"
+                         " ports; set passivity.tdpa = false")
+    return made
 
 
 def describe(form=None, specs: tuple[str, ...] = ()) -> str:

@@ -95,3 +95,12 @@ def form(name: str) -> str:
         return f"built-in, {'Python only' if uncovered(sc, name, None, made) else 'compiled'}"
     except (ValueError, ImportError) as exc:
         return f"{kind}, cannot be loaded: {exc}"
+
+
+def diagram(name: str, scenario):
+    """The diagram (teleop_mj.control.diagram) of a run of controller ``name`` on ``scenario``: its blocks, ports
+    and wires (`teleop-mj controllers --diagram NAME`)."""
+    from teleop_mj.control import diagram as diagram_mod
+    from teleop_mj.engine.compiled import build_named
+
+    return diagram_mod.build(build_named(scenario, name))

@@ -33,7 +33,7 @@ import numpy as np
 
 from teleop_mj.control import diagram
 from teleop_mj.control.controller import Measurement
-from teleop_mj.control.form import REMOTE_MAX, flatten
+from teleop_mj.control.form import flatten
 from teleop_mj.engine import kernels as K
 from teleop_mj.engine import plugin_kernels
 from teleop_mj.engine.loop import Loop
@@ -227,9 +227,7 @@ def simulate_compiled(scenario, controller, *, seed: int = 0, progress=None, pla
     if not parts:
         raise ValueError(f"controller {getattr(c, 'name', c)!r} has no compiled form: run it on the Python engine")
     two = len(parts) == 2
-    links = c.links() if two else ()
-    for link in links:  # the links' states carry the payload floats: the kernels run the law on them
-        link.reset(floats=REMOTE_MAX)
+    links = c.links() if two else ()  # their states carry the payload floats: the kernels run the law on them
     m, d = plant.model, plant.data
     compiled, blocks = [], []  # each block's C function, constants as flat floats and state (alive until the end)
     for part in parts:

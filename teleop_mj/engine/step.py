@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from teleop_mj.control import diagram
 from teleop_mj.control.controller import Measurement
 from teleop_mj.laws.operator import path_end
 from teleop_mj.laws.rig import BOUNDS, compute_delay, in_range, measured
@@ -165,4 +166,5 @@ def run_result(rows: np.ndarray, net: np.ndarray | None, *, scenario, controller
         result.loop_stats = {"tau_m_total_variation": totals[0] - first[0],
                              "tau_s_total_variation": totals[1] - first[1], "saturated_fraction": totals[2] / n_ctrl}
     result.engine = engine
+    result.diagram = diagram.build(controller).to_dict()  # the run's wiring as data (summary.json's "diagram")
     return result

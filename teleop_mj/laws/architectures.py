@@ -75,7 +75,7 @@ from teleop_mj.laws import wave
 
 # one half's constants: master (1.0, else 0.0), its lever l [m], nominal compensation b_n(q, dq) + g_n
 # (b_q, b_dq, g_n), tau_max, the scalings alpha, beta, the control period T, the nominal tip mass m_tip =
-# a_n / l^2, and the gains (teleop_mj.control.architectures.ArchGains)
+# a_n / l^2, and the gains (teleop_mj.params.Coupling; b: wave.b)
 Half = namedtuple("Half", ("master", "l", "b_q", "b_dq", "g_n", "tau_max", "alpha", "beta", "T", "m_tip",
                            "K_s", "D_s", "K_m", "D_m", "B_m", "k_ff", "C_2", "C_3", "z", "a_filter", "b"))
 # the states, F_c (the coupling force on this tip [N], logged) and saturated (its torque clipped) first
@@ -93,14 +93,15 @@ WaveMaster = namedtuple("WaveMaster", ("F_c", "saturated", "w_held", "u", "F", "
 WaveSlave = namedtuple("WaveSlave", ("F_c", "saturated", "u_held", "w", "F_s", "v_sd", "x_sd"))
 
 
-def constants(side, *, l_m, l_s, alpha, beta, period, tau_max, nominal, gains) -> Half:
-    """A half's constants on ``side`` from the nominal parameters (teleop_mj.params.Nominal) and ``gains``."""
+def constants(side, *, l_m, l_s, alpha, beta, period, tau_max, nominal, gains, b) -> Half:
+    """A half's constants on ``side`` from the nominal parameters (teleop_mj.params.Nominal), ``gains``
+    (teleop_mj.params.Coupling) and the wave impedance ``b`` (wave.b)."""
     n, g = nominal, gains
     master = side == "master"
     l, a_n, bq, bdq, gn = ((l_m, n.a_mn, n.b_mn_q, n.b_mn_dq, n.g_mn) if master
                            else (l_s, n.a_sn, n.b_sn_q, n.b_sn_dq, n.g_sn))
     return Half(1.0 if master else 0.0, l, bq, bdq, gn, tau_max, alpha, beta, period, a_n / l**2,
-                g.K_s, g.D_s, g.K_m, g.D_m, g.B_m, g.k_ff, g.C_2, g.C_3, g.z, g.a_filter, g.b)
+                g.K_s, g.D_s, g.K_m, g.D_m, g.B_m, g.k_ff, g.C_2, g.C_3, g.z, g.a_filter, b)
 
 
 def zero(state):

@@ -66,9 +66,10 @@ class Link:
         """Each packet's lag is drawn (jitter or loss); else every packet arrives after ``steps(delay)``."""
         return self.rng is not None and (self.jitter > 0 or self.loss > 0)
 
-    def reset(self, floats: int = 0) -> None:
+    def reset(self, floats: int = law.PAYLOAD_MAX) -> None:
         """No packet sent or held. ``floats``: payload floats the state itself carries (the compiled engine's
-        site halves; at most teleop_mj.laws.channel.PAYLOAD_MAX); 0: the payloads stay Python objects here."""
+        site halves send into it; at most teleop_mj.laws.channel.PAYLOAD_MAX, the default, so that either engine
+        runs a link as built); the Python engine's payloads stay Python objects here."""
         if not 0 <= floats <= law.PAYLOAD_MAX:
             raise ValueError(f"Link.reset(floats={floats}): a packet carries at most {law.PAYLOAD_MAX} floats")
         args = (self.delay, self.jitter, self.period)
@@ -138,3 +139,26 @@ class Link:
                 "lost_fraction": self.lost / self.sent if self.sent else 0.0,
                 "delay_mean_s": sum(lag * n for lag, n in enumerate(hist)) * self.period / kept if kept else None,
                 "delay_max_s": max(lag for lag, n in enumerate(hist) if n) * self.period if kept else None}
+
+
+def links(scenario, *, period: float, seed: int) -> tuple[Link, Link]:
+    """(forward master -> slave, backward slave -> master) links of the scenario's channel, at the control
+    period ``period`` [s].
+
+    Each link draws from its own stream of the run's seed, so the sensor noise (seeded by ``seed``
+    alone) is the same with or without a channel.
+    """
+    ch = scenario.channel
+    every = packet_every(scenario)
+    return (Link(delay=ch.delay, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
+                 rng=np.random.default_rng([seed, 1])),
+            Link(delay=ch.back, jitter=ch.jitter, loss=ch.loss, every=every, period=period,
+                 rng=np.random.default_rng([seed, 2])))
+
+
+def packet_every(scenario) -> int:
+    """Control steps between packets: control rate / channel.rate_hz (1 when rate_hz is 0)."""
+    rate = scenario.channel.rate_hz
+    if rate == 0:
+        return 1
+    return int(round(1.0 / (rate * scenario.sim.dt * scenario.sim.steps_per_control)))

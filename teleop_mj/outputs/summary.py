@@ -56,6 +56,7 @@ def summarize(result, *, command: str) -> dict:
         "wall_s": result.wall_s,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "engine": result.engine,
+        "diagram": getattr(result, "diagram", None),  # the run's blocks, ports and wires (teleop_mj.control.diagram)
         "mujoco_warnings": result.mujoco_warnings,
         "channel": _channel(result),
         "metrics": m,
