@@ -95,3 +95,54 @@ def test_a_plugin_factory_is_called_once_per_run(tmp_path, monkeypatch, engine):
     assert count.read_text() == "x"
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["engine"]["name"] == ("compiled" if engine == "auto" else "python")
+
+
+NEW_BUILTIN = '''
+"""A built-in controller in one file: a PD position-position coupling as two compiled halves."""
+from collections import namedtuple
+
+import numpy as np
+
+from teleop_mj.control.form import CompiledHalf
+from teleop_mj.control.registry import two_sites
+
+Gains = namedtuple("Gains", ("K", "D", "l", "l_other", "tau_max"))
+
+
+def send(c, x, local):
+    return local.q, local.dq
+
+
+def step(c, x, local, remote, got):
+    tau = c.K * (c.l_other * remote[0] - c.l * local.q) + c.D * (c.l_other * remote[1] - c.l * local.dq)
+    return max(-c.tau_max, min(c.tau_max, tau))
+
+
+def build(scenario, *, l_m, l_s, dt, seed):
+    t = scenario.teleop.tau_max
+    return two_sites(CompiledHalf("master", send, step, Gains(200.0, 20.0, l_m, l_s, t), np.zeros(0), ("q_m", "dq_m")),
+                     CompiledHalf("slave", send, step, Gains(400.0, 40.0, l_s, l_m, t), np.zeros(0), ("q_s", "dq_s")),
+                     scenario, name="pd-coupling", dt=dt, seed=seed)
+'''
+
+
+def test_a_new_builtin_controller_is_one_file_and_one_registration_line(tmp_path, monkeypatch):
+    """docs/architecture.md's recipe: the file above and register(...) make a controller that runs on both engines,
+    bit for bit, over the channel, with its diagram and compiled blocks."""
+    import numpy as np
+
+    from teleop_mj.control import registry
+    from teleop_mj.engine import simulate
+
+    (tmp_path / "pd_coupling.py").write_text(NEW_BUILTIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "CONTROLLERS", dict(registry.CONTROLLERS))
+    monkeypatch.setattr(registry, "BUILDERS", dict(registry.BUILDERS))
+    registry.register("pd-coupling", "a PD coupling in one file", "pd_coupling:build")  # the one line
+    sc = preset("lift").replace({"sim.duration": 0.1, "channel.delay": 0.002})
+    rc = simulate(sc, "pd-coupling", seed=1)
+    rp = simulate(sc.replace({"sim.engine": "python"}), "pd-coupling", seed=1)
+    assert rc.engine["name"] == "compiled" and rp.engine["name"] == "python" and rc.controller == "pd-coupling"
+    assert [b["side"] for b in rc.engine["blocks"]] == ["master", "slave"]
+    assert all(np.array_equal(rc.signals[k], rp.signals[k], equal_nan=True) for k in rp.signals)
+    assert np.abs(rc.signals["tau_s"]).sum() > 0 and "pd-coupling" in registry.describe()

@@ -2,7 +2,7 @@
 
 Their equations (coordinates, channel units, what each half sends and does, its port for TDPA) are
 laws, written once in teleop_mj.laws.architectures, whose docstring is the reference; the compiled
-engine runs the same functions (teleop_mj.engine.site_kernels). The classes here hold a half's
+engine runs the same functions (teleop_mj.control.tdpa_blocks). The classes here hold a half's
 constants and state and call them: the fields of a half's state (F_c, drift, x_sd, ...) read as
 attributes. ``make_sites`` wraps both halves in their TDPA ports (teleop_mj.network.passivity).
 """

@@ -1,6 +1,7 @@
 """Moves between a float array and registers for compiled blocks: ``block`` reads n floats as a tuple (a
-namedtuple's fields), ``store`` writes a tuple back, ``padded`` widens a tuple with zeros. numba intrinsics
-(straight loads and stores, no bounds checks); without numba, plain Python stand-ins.
+namedtuple's fields), ``store`` writes a tuple back, ``padded`` widens a tuple with zeros. Compiled, numba
+intrinsics (straight loads and stores, no bounds checks); called from Python (the Python engine runs the
+built-in TDPA halves' block functions on a list), plain Python.
 
 They live here, low, because both the engine's loop (teleop_mj.engine.kernels) and the controllers' compiled
 blocks (teleop_mj.control.blocks) use them.
@@ -8,13 +9,28 @@ blocks (teleop_mj.control.blocks) use them.
 
 from __future__ import annotations
 
+def block(a, at, n):
+    """(a[at], ..., a[at + n - 1]) as Python floats."""
+    return tuple(a[at:at + n])
+
+
+def store(a, at, tup):
+    """a[at:at + len(tup)] = tup."""
+    a[at:at + len(tup)] = tup
+
+
+def padded(tup, n):
+    """tup with zeros to n floats."""
+    return (*tup, *(0.0,) * (n - len(tup)))
+
+
 try:
     from llvmlite import ir
     from numba.core import types
-    from numba.extending import intrinsic
+    from numba.extending import intrinsic, overload
 
     @intrinsic
-    def block(typingctx, a, at, n):
+    def _block(typingctx, a, at, n):
         """(a[at], ..., a[at + n - 1]) of a C-contiguous 1-d array, n a literal: n loads, no bounds check.
         numba's to_fixed_tuple sets one item of the tuple per loop trip and copies the whole tuple each
         time (n^2 moves: 1225 for the law's 35 constants, most of law_step's time)."""
@@ -36,7 +52,7 @@ try:
         return tup(a, at, n), codegen
 
     @intrinsic
-    def store(typingctx, a, at, tup):
+    def _store(typingctx, a, at, tup):
         """a[at:at + len(tup)] = tup for a C-contiguous 1-d float array and a tuple of floats (a namedtuple's
         fields): len(tup) straight stores, no bounds check; the inverse of ``block``."""
         if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and isinstance(at, types.Integer)
@@ -55,7 +71,7 @@ try:
         return types.none(a, at, tup), codegen
 
     @intrinsic
-    def padded(typingctx, tup, n):
+    def _padded(typingctx, tup, n):
         """A tuple of floats (a namedtuple's fields) as n floats, zeros after its own; n a literal >= its length.
         Gives the states of different laws one type (a dispatch by kind returns any of them)."""
         if not (isinstance(tup, types.BaseTuple) and isinstance(n, types.IntegerLiteral)
@@ -72,12 +88,17 @@ try:
             return out
 
         return out_t(tup, n), codegen
-except ImportError:
-    def block(a, at, n):
-        return tuple(a[at:at + n])
 
-    def store(a, at, tup):
-        a[at:at + len(tup)] = tup
+    @overload(block, prefer_literal=True)
+    def _block_ov(a, at, n):
+        return lambda a, at, n: _block(a, at, n)
 
-    def padded(tup, n):
-        return (*tup, *(0.0,) * (n - len(tup)))
+    @overload(store)
+    def _store_ov(a, at, tup):
+        return lambda a, at, tup: _store(a, at, tup)
+
+    @overload(padded, prefer_literal=True)
+    def _padded_ov(tup, n):
+        return lambda tup, n: _padded(tup, n)
+except ImportError:  # Python alone
+    pass

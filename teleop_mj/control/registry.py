@@ -22,9 +22,20 @@ BUILDERS: dict = {}
 
 def register(name: str, doc: str, builder) -> None:
     """Make ``name`` a built-in controller: ``builder(scenario, *, l_m, l_s, dt, seed)`` builds it for a run (its
-    compiled form: the object's ``compiled()``, teleop_mj.control.form)."""
+    compiled form: the object's ``compiled()``, teleop_mj.control.form); ``builder`` may be named as
+    "module:function", imported on first use (docs/architecture.md: a new built-in is one file and this line)."""
     CONTROLLERS[name] = doc
     BUILDERS[name] = builder
+
+
+def _builder(name: str):
+    b = BUILDERS[name]
+    if isinstance(b, str):
+        import importlib
+
+        module, _, attr = b.partition(":")
+        BUILDERS[name] = b = getattr(importlib.import_module(module), attr)
+    return b
 
 
 def drift_tau(scenario) -> float:
@@ -99,7 +110,7 @@ def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int =
                          " master's position, which drift compensation returns them to; set passivity.drift_comp ="
                          " false")
     if name in BUILDERS:
-        return BUILDERS[name](scenario, l_m=l_m, l_s=l_s, dt=dt, seed=seed)
+        return _builder(name)(scenario, l_m=l_m, l_s=l_s, dt=dt, seed=seed)
     if not plugins.is_spec(name):
         raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}, an installed"
                          " plugin, or module:factory / file.py:factory (see `teleop-mj controllers`)")

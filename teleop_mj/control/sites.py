@@ -55,6 +55,8 @@ class TwoSites:
         if getattr(master, "side", None) != "master" or getattr(slave, "side", None) != "slave":
             raise ValueError(f"{name}: TwoSites needs a master half and a slave half (side = 'master', 'slave')")
         self.master, self.slave, self.forward, self.backward, self.name = master, slave, forward, backward, name
+        if hasattr(master, "remote_zeros") and hasattr(slave, "remote_zeros"):  # two CompiledHalf: joined
+            pair(master, slave)
         self.local_m, self.local_s = LocalReading(), LocalReading()
         names = [f"{n}_rx" for n in slave.PAYLOAD] + [f"{n}_rx" for n in master.PAYLOAD]
         self.NETWORK_COLUMNS = ("rx_age_m", "rx_age_s", "arrived_m", "arrived_s", "lost_ms", "lost_sm",
@@ -157,7 +159,7 @@ class PaperSite:
         self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = law.u_P, law.u_F, law.d_P_hat, law.d_F_hat
         tau = tau_m if self.side == "master" else tau_s
         # saturated: this site's applied torque was clipped (not the other row, which it never applies)
-        self.saturated = 1.0 if site_saturated(law.saturated, tau, law.tau_max) else 0.0
+        self.saturated = 1.0 if law.saturated and site_saturated(law.saturated, tau, law.tau_max) else 0.0
         return tau
 
     def compiled(self):

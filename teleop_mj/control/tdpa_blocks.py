@@ -1,6 +1,8 @@
 """The classic architectures' halves with their TDPA port in the compiled form (teleop_mj.control.form): one
 block per half kind (fm, pf_slave, pp_slave, four_master, four_slave, wave_master, wave_slave), compiled on
-its own and called by the compiled engine through its address.
+its own and called by the compiled engine through its address; the Python engine's TDPA
+(teleop_mj.network.passivity) runs the same two functions, ``send`` and ``step``, on a list of the state: TDPA's
+order is written here once.
 
 No equation lives here: a half is the three functions of its kind in teleop_mj.laws.architectures (send, port,
 step) and its port teleop_mj.laws.passivity.step, called in TDPA's order (teleop_mj.network.passivity.TDPA):

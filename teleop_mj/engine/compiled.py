@@ -182,7 +182,8 @@ def build_named(scenario, name: str, plant=None, seed: int = 0):
 
 # ------------------------------------------------------------------ the run
 def _params(scenario, plant, controller, parts, compiled) -> np.ndarray:
-    """P of a run of ``controller``; ``parts``: its blocks, ``compiled``: (C function, flat constants, state) of each."""
+    """P of a run of ``controller``; ``parts``: its blocks, ``compiled``: (C function, flat constants, state) of
+    each."""
     sim = scenario.sim
     P = np.zeros(K.P_SIZE)
     P[K.P_DT], P[K.P_N], P[K.P_L] = plant.dt, sim.steps_per_control, sim.log_every
@@ -251,7 +252,7 @@ def simulate_compiled(scenario, controller, *, seed: int = 0, progress=None, pla
     assert not two or net_width == len(c.NETWORK_COLUMNS), (net_width, c.NETWORK_COLUMNS)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
-    NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * 6 if noisy else 1)
+    NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * K.NOISE_WIDTH if noisy else 1)
     RF, RB = (np.frombuffer(link.state, dtype=np.float64) for link in links) if two else (np.zeros(1),) * 2
     # the plant's excitation table (teleop_mj.physics.operator), the one the Python engine reads
     EXC = np.zeros(3) if plant.excitation is None else plant.excitation.reshape(-1)
@@ -263,7 +264,7 @@ def simulate_compiled(scenario, controller, *, seed: int = 0, progress=None, pla
     assert len(arrays) == _ARRAYS and len(table) == _TABLE and d.sensordata.size == 22
 
     loop = Loop(scenario, plant, c, seed, progress=progress)  # the Python engine's noise, checks and ending
-    noise = NOISE.reshape(-1, 6) if noisy else None
+    noise = NOISE.reshape(-1, K.NOISE_WIDTH) if noisy else None
     drawn = 0  # noise blocks drawn so far, in the Python engine's order
     warn = d.warning
 

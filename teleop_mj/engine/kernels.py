@@ -38,6 +38,7 @@ def _layout(*names_sizes):
 
 
 NOISE_SLOTS = 2  # noise blocks held at once (a chunk of steps spans at most two)
+NOISE_WIDTH = 6  # draws per control step: q_m, dq_m, q_s, dq_s, f_h, f_e (teleop_mj.engine.step.Sensors.block)
 
 # ---- P: constants of a run; the laws' constants as blocks of their namedtuples' fields (rebuilt by name below)
 N_CONTACT, N_GEOMETRY = len(plant_law.Contact._fields), len(plant_law.Geometry._fields)
@@ -162,7 +163,7 @@ def control(P, S, LOG, NET, NOISE, RF, RB, j):
     mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e = q_m, dq_m, q_s, dq_s, f_h, f_e
     if P[P_NOISY] != 0.0:
         nb = int(P[P_NOISE_BLOCK])
-        w = ((j // nb) % NOISE_SLOTS * nb + j % nb) * 6
+        w = ((j // nb) % NOISE_SLOTS * nb + j % nb) * NOISE_WIDTH
         mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e = rig_law.measured(q_m, dq_m, q_s, dq_s, f_h, f_e, NOISE, w)
     prev_m, prev_s = S[S_TAU_M], S[S_TAU_S]
     two = P[P_TWO] != 0.0
@@ -176,7 +177,7 @@ def control(P, S, LOG, NET, NOISE, RF, RB, j):
         S[S_U_P], S[S_U_F], S[S_D_P_HAT], S[S_D_F_HAT] = r_m[2], r_m[3], r_m[4], r_m[5]  # the master's, as TwoSites
     else:
         r = blocks.step(P, P_BLOCKS, t, mq_m, mdq_m, mq_s, mdq_s, mf_h, mf_e, c_h, c_e)
-        tau_m, tau_s, sat = r[0], r[1], r[6]
+        tau_m, tau_s, sat = r[0], r[1], r[6]  # OUTPUTS: tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, saturated
         S[S_U_P], S[S_U_F], S[S_D_P_HAT], S[S_D_F_HAT] = r[2], r[3], r[4], r[5]
     if decim:  # what the decimated log cannot tell afterwards: every control step counts
         S[S_TV_M] += abs(tau_m - prev_m)

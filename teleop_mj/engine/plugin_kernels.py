@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop_mj.control.form import HALF_OUTPUTS, OUTPUTS, REMOTE_MAX, Local, Reading, half_outputs, outputs
+from teleop_mj.control.form import (HALF_OUTPUTS, OUTPUTS, REMOTE_MAX, Local, Reading, half_outputs,
+                                    outputs)
 from teleop_mj.engine import jitcache
 from teleop_mj.engine.jit import njit, numba
 from teleop_mj.engine.jitcache import sources
@@ -38,6 +39,8 @@ from teleop_mj.laws import channel as channel_law
 FN, CONSTANTS, STATE = 0, 1, 2
 MASTER, SLAVE, N_M, N_S, LOG_M, LOG_S, ENERGY = 0, 3, 6, 7, 8, 9, 10
 WIDTH = 11
+# a network row's first columns, whatever the halves: rx_age_m, rx_age_s, arrived_m, arrived_s, lost_ms, lost_sm
+NET_FIXED = 6
 N_READING, N_OUT, N_HALF_OUT = len(Reading._fields), len(OUTPUTS), len(HALF_OUTPUTS)
 # a half's C function reads (mode: 0 send, 1 step, 2 log; Local's fields; got; the remote payload, REMOTE_MAX
 # floats) and writes its payload (send), HALF_OUTPUTS (step) or its log values and W (log), REMOTE_MAX floats
@@ -174,7 +177,8 @@ if numba is not None:  # else only the Python engine runs a CompiledLaw (its ste
     def net_width(P, at):
         """len(TwoSites.NETWORK_COLUMNS) of two halves: 6, both payloads as received, both halves' own columns,
         E_net when both log their port's energy."""
-        return 6 + int(P[at + N_M]) + int(P[at + N_S]) + int(P[at + LOG_M]) + int(P[at + LOG_S]) + int(P[at + ENERGY])
+        return (NET_FIXED + int(P[at + N_M]) + int(P[at + N_S]) + int(P[at + LOG_M]) + int(P[at + LOG_S])
+                + int(P[at + ENERGY]))
 
     @njit
     def network_row(P, at, NET, row, RF, RB, j, period, have_m, have_s):
@@ -187,7 +191,7 @@ if numba is not None:  # else only the Python engine runs a CompiledLaw (its ste
         NET[k + 1] = float(channel_law.age_steps(RF, j)) * period if have_s else nan
         NET[k + 2], NET[k + 3] = RB[channel_law.ARRIVED], RF[channel_law.ARRIVED]
         NET[k + 4], NET[k + 5] = RF[channel_law.LOST_NOW], RB[channel_law.LOST_NOW]
-        k += 6
+        k += NET_FIXED
         n_m, n_s, h = int(P[at + N_M]), int(P[at + N_S]), channel_law.HELD
         for i in range(n_s):
             NET[k + i] = RB[h + i] if have_m else nan

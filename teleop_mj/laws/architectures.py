@@ -61,7 +61,7 @@ and ``have`` False before the first packet (then rx is zeros and the other side 
 
 The kinds: fm (pp, pf master), pf_slave, pp_slave, four_master, four_slave, wave_master, wave_slave.
 teleop_mj.control.architectures wraps them as site halves for the Python engine, and
-teleop_mj.engine.site_kernels calls them in the compiled engine.
+teleop_mj.control.tdpa_blocks calls them in the compiled engine (one block per kind).
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ W (so W stays >= 0; a dv_d that dissipates is always taken). It enters E_pc as -
 The law: ``step(c, s, ...)`` with the port's constants ``c`` (``Port``: admittance 1.0 / impedance 0.0,
 the period T, the caps, act, drift_tau) and its state ``s`` (``State``), both namedtuples of floats,
 returns the new state; jitable (teleop_mj.laws), so the Python engine's classes
-(teleop_mj.network.passivity) and the compiled engine's kernels (teleop_mj.engine.site_kernels) run
+(teleop_mj.network.passivity) and the compiled engine's blocks (teleop_mj.control.tdpa_blocks) run
 this one source.
 """
 

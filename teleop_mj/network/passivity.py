@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+from teleop_mj.control import tdpa_blocks
 from teleop_mj.laws import passivity as law
 from teleop_mj.laws.passivity import TINY, split
 
@@ -76,12 +77,24 @@ class TDPA:
                              " passivity.drift_tau = 0")
         self.port = PassivityPort(half.PORT_KIND, period=period, a_max=a, dv_max=dv, act=act,
                                   drift_tau=drift_tau if self.drift_comp else 0.0)
+        # a half of teleop_mj.laws.architectures: its block's send and step (teleop_mj.control.tdpa_blocks), the
+        # ones the compiled engine runs, on a list of its state (the port's, then the half's): TDPA's order once
+        self._block = tdpa_blocks.functions(half.KIND)[:2] if hasattr(half, "KIND") else None
         self.reset()
 
     def reset(self) -> None:
         self.half.reset()
         self.port.reset()
         self.saturated = 0.0
+        if self._block is not None:
+            self._c = tdpa_blocks.Site(self.half.c, self.port.constants)
+            self._x = [*self.port.state, *self.half.s]
+
+    def _views(self) -> None:
+        """The port's and the half's namedtuples from the block's state (what log_values, W and a test read)."""
+        x, n = self._x, len(law.State._fields)
+        self.port.state = law.State(*x[:n])
+        self.half.s = type(self.half.s)(*x[n:])
 
     @property
     def W(self) -> float:
@@ -93,9 +106,20 @@ class TDPA:
         return getattr(self.half, name)
 
     def send(self, local) -> tuple:
+        if self._block is not None:
+            payload = self._block[0](self._c, self._x, local)
+            self._views()
+            return payload
         return (*self.half.send(local), self.port.state.E_in)
 
     def step(self, local, remote: tuple | None) -> float:
+        if self._block is not None:
+            got = remote is not None
+            tau, _ = self._block[1](self._c, self._x, local, tuple(remote) if got else (), got)
+            self._views()
+            self.saturated = self.half.saturated
+            return tau
+        # a user's half: its own port and step, in the same order
         inner, E_there = (None, 0.0) if remote is None else (remote[:-1], remote[-1])
         p_in, p_out, F, v = self.half.port(local, inner)
         if self.drift_comp:
