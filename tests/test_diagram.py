@@ -146,3 +146,24 @@ def test_a_new_builtin_controller_is_one_file_and_one_registration_line(tmp_path
     assert [b["side"] for b in rc.engine["blocks"]] == ["master", "slave"]
     assert all(np.array_equal(rc.signals[k], rp.signals[k], equal_nan=True) for k in rp.signals)
     assert np.abs(rc.signals["tau_s"]).sum() > 0 and "pd-coupling" in registry.describe()
+
+
+def test_compiled_halves_with_their_own_columns_give_the_same_network_row_on_the_python_engine():
+    """The TDPA halves' compiled form (log and energy declared) run as CompiledHalf objects on the Python engine:
+    the network row TwoSites writes from their log() is the compiled engine's, bit for bit."""
+    import numpy as np
+
+    from teleop_mj.control.registry import two_sites
+    from teleop_mj.engine import simulate
+    from teleop_mj.engine.compiled import build_named
+
+    sc = preset("lift").replace({"sim.duration": 0.3, "channel.delay": 0.01, "passivity.tdpa": True})
+    dt = sc.sim.steps_per_control * sc.sim.dt
+    master, slave = build_named(sc, "pf").compiled()
+    assert master.log_names == ("F_c_m", "E_in_m", "E_out_m", "damping_m", "capped_m") and master.energy
+    halves = two_sites(master, slave, sc, name="pf", dt=dt, seed=4)
+    rp = simulate(sc.replace({"sim.engine": "python"}), halves, seed=4)
+    rc = simulate(sc, "pf", seed=4)
+    assert rc.engine["name"] == "compiled" and rp.engine["name"] == "python" and rp.status == "ok"
+    assert set(rp.signals) == set(rc.signals) and "E_net" in rp.signals
+    assert [k for k in rc.signals if not np.array_equal(rc.signals[k], rp.signals[k], equal_nan=True)] == []

@@ -10,8 +10,8 @@ blocks (teleop_mj.control.blocks) use them.
 from __future__ import annotations
 
 def block(a, at, n):
-    """(a[at], ..., a[at + n - 1]) as Python floats."""
-    return tuple(a[at:at + n])
+    """(a[at], ..., a[at + n - 1]) as Python floats (a list's, or a numpy array's)."""
+    return tuple(float(v) for v in a[at:at + n])
 
 
 def store(a, at, tup):

@@ -143,7 +143,7 @@ def build(c) -> Diagram:
             x = "_m" if side == "master" else "_s"
             payload = Signal.of(f"payload{x}", tuple(half.PAYLOAD))
             remote = Signal.of(f"payload{'_s' if side == 'master' else '_m'}", tuple(other.PAYLOAD))
-            own = tuple(getattr(half, "log_names", None) or getattr(half, "LOG", ()))
+            own = own_log(half)
             outputs = {"payload": payload, "tau": Signal(f"tau{x}", unit="N m"), "logged": logged}
             inputs = {"local": _site(side), "remote": remote}
             if own:
@@ -180,6 +180,24 @@ def build(c) -> Diagram:
 
 def _energy(half) -> bool:
     return bool(getattr(half, "energy", False)) or hasattr(half, "W")
+
+
+# a network row's first columns, whatever the halves (teleop_mj.engine.plugin_kernels.NET_FIXED of them)
+NET_FIXED = ("rx_age_m", "rx_age_s", "arrived_m", "arrived_s", "lost_ms", "lost_sm")
+
+
+def own_log(half) -> tuple:
+    """The names of a half's own network columns: a CompiledHalf's log_names, a Python half's LOG."""
+    return tuple(getattr(half, "log_names", None) or getattr(half, "LOG", ()))
+
+
+def network_columns(master, slave) -> tuple:
+    """TwoSites.NETWORK_COLUMNS, the network row's layout: NET_FIXED, the remote payloads as received (the
+    slave's at the master, then the master's at the slave), each half's own columns, and E_net when both keep
+    an energy balance."""
+    names = [f"{n}_rx" for n in slave.PAYLOAD] + [f"{n}_rx" for n in master.PAYLOAD]
+    return (*NET_FIXED, *names, *own_log(master), *own_log(slave),
+            *(("E_net",) if _energy(master) and _energy(slave) else ()))
 
 
 def sizes(d: Diagram) -> dict:

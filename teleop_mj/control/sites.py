@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 from teleop_mj.control.controller import BilateralTSM, Measurement
 from teleop_mj.control import tsm_blocks
+from teleop_mj.control.diagram import network_columns
 from teleop_mj.control.form import pair
 from teleop_mj.control.tsm_blocks import applied_correction, site_saturated
 
@@ -58,10 +59,7 @@ class TwoSites:
         if hasattr(master, "remote_zeros") and hasattr(slave, "remote_zeros"):  # two CompiledHalf: joined
             pair(master, slave)
         self.local_m, self.local_s = LocalReading(), LocalReading()
-        names = [f"{n}_rx" for n in slave.PAYLOAD] + [f"{n}_rx" for n in master.PAYLOAD]
-        self.NETWORK_COLUMNS = ("rx_age_m", "rx_age_s", "arrived_m", "arrived_s", "lost_ms", "lost_sm",
-                                *names, *getattr(master, "LOG", ()), *getattr(slave, "LOG", ()),
-                                *(("E_net",) if hasattr(master, "W") and hasattr(slave, "W") else ()))
+        self.NETWORK_COLUMNS = network_columns(master, slave)  # the layout the diagram gives both engines
         self.reset()
 
     def reset(self) -> None:
@@ -97,11 +95,11 @@ class TwoSites:
         rx_s = self.rx_s if self.rx_s is not None else (math.nan,) * len(self.master.PAYLOAD)
         row = (b.age(j), f.age(j), float(b.arrived), float(f.arrived), float(f.lost_now), float(b.lost_now),
                *rx_m, *rx_s)
-        for h in (self.master, self.slave):
-            if hasattr(h, "log_values"):
-                row += tuple(h.log_values())
-        if hasattr(self.master, "W") and hasattr(self.slave, "W"):
-            row += (self.master.W + self.slave.W,)
+        logged = [_logged(h) for h in (self.master, self.slave)]
+        for values, _ in logged:
+            row += values
+        if logged[0][1] is not None and logged[1][1] is not None:
+            row += (logged[0][1] + logged[1][1],)
         return row
 
     def channel_stats(self) -> dict:
@@ -118,6 +116,18 @@ class TwoSites:
         if None in halves:
             return None
         return pair(*halves)
+
+
+def _logged(half) -> tuple:
+    """(a half's own network columns' values, its energy balance W or None): a CompiledHalf's log(c, x) (W last
+    with energy), a Python half's log_values() and W."""
+    log = getattr(half, "log_fn", None)
+    if log is not None:
+        values = tuple(float(v) for v in log(half.constants, half.state))
+        n = len(half.log_names)
+        return values[:n], (values[n] if half.energy else None)
+    values = tuple(half.log_values()) if hasattr(half, "log_values") else ()
+    return values, (half.W if hasattr(half, "W") else None)
 
 
 class PaperSite:

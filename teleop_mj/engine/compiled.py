@@ -250,6 +250,7 @@ def simulate_compiled(scenario, controller, *, seed: int = 0, progress=None, pla
     LOG = np.zeros(n_rows * width)
     net_width = int(plugin_kernels.net_width(P, K.P_BLOCKS)) if two else 0
     assert not two or net_width == len(c.NETWORK_COLUMNS), (net_width, c.NETWORK_COLUMNS)
+    assert plugin_kernels.NET_FIXED == len(diagram.NET_FIXED)
     NET = np.zeros(n_rows * net_width if two else 1)
     noisy = P[K.P_NOISY] != 0.0
     NOISE = np.zeros(K.NOISE_SLOTS * NOISE_BLOCK * K.NOISE_WIDTH if noisy else 1)
