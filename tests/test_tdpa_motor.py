@@ -4,7 +4,7 @@
 import pytest
 
 from teleop_mj import health
-from teleop_mj.control.architectures import ArchGains, make_sites
+from teleop_mj.control.architectures import make_sites
 from teleop_mj.control.sites import LocalReading
 from teleop_mj.laws import passivity as law
 from teleop_mj.params import Nominal
@@ -35,7 +35,7 @@ def test_book_keeps_the_applied_share_and_carries_the_rest():
 
 
 def master(tau_max):
-    m, _ = make_sites("pf", ArchGains(), l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=tau_max,
+    m, _ = make_sites("pf", l_m=L, l_s=L, alpha=ALPHA, beta=BETA, period=DT, tau_max=tau_max,
                       nominal=Nominal(), tdpa=True)
     return m
 

@@ -30,7 +30,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from teleop_mj.control import tsm_blocks
 from teleop_mj.control.controller import BilateralTSM
+from teleop_mj.control.diagram import network_columns
+from teleop_mj.control.form import pair
+from teleop_mj.control.tsm_blocks import applied_correction, site_saturated
 from teleop_mj.measurement import Measurement
 
 
@@ -53,11 +57,10 @@ class TwoSites:
         if getattr(master, "side", None) != "master" or getattr(slave, "side", None) != "slave":
             raise ValueError(f"{name}: TwoSites needs a master half and a slave half (side = 'master', 'slave')")
         self.master, self.slave, self.forward, self.backward, self.name = master, slave, forward, backward, name
+        if hasattr(master, "remote_zeros") and hasattr(slave, "remote_zeros"):  # two CompiledHalf: joined
+            pair(master, slave)
         self.local_m, self.local_s = LocalReading(), LocalReading()
-        names = [f"{n}_rx" for n in slave.PAYLOAD] + [f"{n}_rx" for n in master.PAYLOAD]
-        self.NETWORK_COLUMNS = ("rx_age_m", "rx_age_s", "arrived_m", "arrived_s", "lost_ms", "lost_sm",
-                                *names, *getattr(master, "LOG", ()), *getattr(slave, "LOG", ()),
-                                *(("E_net",) if hasattr(master, "W") and hasattr(slave, "W") else ()))
+        self.NETWORK_COLUMNS = network_columns(master, slave)  # the layout the diagram gives both engines
         self.reset()
 
     def reset(self) -> None:
@@ -93,15 +96,39 @@ class TwoSites:
         rx_s = self.rx_s if self.rx_s is not None else (math.nan,) * len(self.master.PAYLOAD)
         row = (b.age(j), f.age(j), float(b.arrived), float(f.arrived), float(f.lost_now), float(b.lost_now),
                *rx_m, *rx_s)
-        for h in (self.master, self.slave):
-            if hasattr(h, "log_values"):
-                row += tuple(h.log_values())
-        if hasattr(self.master, "W") and hasattr(self.slave, "W"):
-            row += (self.master.W + self.slave.W,)
+        logged = [_logged(h) for h in (self.master, self.slave)]
+        for values, _ in logged:
+            row += values
+        if logged[0][1] is not None and logged[1][1] is not None:
+            row += (logged[0][1] + logged[1][1],)
         return row
 
     def channel_stats(self) -> dict:
         return {"forward": self.forward.stats(), "backward": self.backward.stats()}
+
+    def links(self) -> tuple:
+        """(forward, backward): the channel's two links (teleop_mj.network.channel.Link)."""
+        return self.forward, self.backward
+
+    def compiled(self):
+        """(master, slave) in the compiled form (teleop_mj.control.form.CompiledHalf), or None when a half has
+        none (a user's Python half)."""
+        halves = [getattr(h, "compiled", lambda: None)() for h in (self.master, self.slave)]
+        if None in halves:
+            return None
+        return pair(*halves)
+
+
+def _logged(half) -> tuple:
+    """(a half's own network columns' values, its energy balance W or None): a CompiledHalf's log(c, x) (W last
+    with energy), a Python half's log_values() and W."""
+    log = getattr(half, "log_fn", None)
+    if log is not None:
+        values = tuple(float(v) for v in log(half.constants, half.state))
+        n = len(half.log_names)
+        return values[:n], (values[n] if half.energy else None)
+    values = tuple(half.log_values()) if hasattr(half, "log_values") else ()
+    return values, (half.W if hasattr(half, "W") else None)
 
 
 class PaperSite:
@@ -143,8 +170,12 @@ class PaperSite:
         self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = law.u_P, law.u_F, law.d_P_hat, law.d_F_hat
         tau = tau_m if self.side == "master" else tau_s
         # saturated: this site's applied torque was clipped (not the other row, which it never applies)
-        self.saturated = 1.0 if (law.saturated and abs(tau) >= law.tau_max) else 0.0
+        self.saturated = 1.0 if law.saturated and site_saturated(law.saturated, tau, law.tau_max) else 0.0
         return tau
+
+    def compiled(self):
+        """This half in the compiled form (teleop_mj.control.tsm_blocks.half), at reset."""
+        return tsm_blocks.half(self, applied=False)
 
 
 # the causal splits: controller name -> the paper's method it splits (baseline has no observer: its split is
@@ -186,11 +217,11 @@ class AppliedSite(PaperSite):
     def step(self, local: LocalReading, remote: tuple | None) -> float:
         law = self.law
         if self.stepped:
-            tau_rx = remote[4] if remote is not None else 0.0
-            if self.side == "master":
-                law.observe(0.0, tau_rx - law.tau_s)
-            else:
-                law.observe(tau_rx - law.tau_m, 0.0)
+            law.observe(*applied_correction(self.side == "master", remote[4] if remote is not None else 0.0,
+                                            law.tau_m, law.tau_s))
         self.tau = tau = PaperSite.step(self, local, remote)
         self.stepped = True
         return tau
+
+    def compiled(self):
+        return tsm_blocks.half(self, applied=True)

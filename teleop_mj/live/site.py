@@ -40,7 +40,8 @@ import uuid
 import numpy as np
 
 from teleop_mj import metrics as metrics_mod
-from teleop_mj.control.registry import build, packet_every
+from teleop_mj.control.registry import build
+from teleop_mj.network.channel import packet_every
 from teleop_mj.control.sites import LocalReading, TwoSites
 from teleop_mj.engine.loop import Loop
 from teleop_mj.live import datagram as D

@@ -69,6 +69,7 @@ def summarize(result, *, command: str, started: float | None = None) -> dict:
         "command_wall_s": None if started is None else time.time() - started,
         "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
         "engine": result.engine,
+        "diagram": getattr(result, "diagram", None),  # the run's blocks, ports and wires (teleop_mj.control.diagram)
         "mujoco_warnings": result.mujoco_warnings,
         "channel": _channel(result),
         "metrics": m,
