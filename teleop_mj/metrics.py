@@ -64,11 +64,15 @@ UNITS = {
     # teleop_mj.network.metrics: the two sites' network
     "rx_age_max_m_s": "s", "rx_age_max_s_s": "s", "lost_ms": "-", "lost_sm": "-", "E_net_min_J": "J",
     "E_net_final_J": "J", "E_step_max_J": "J", "tdpa_active_fraction_m": "-", "tdpa_active_fraction_s": "-",
-    "tdpa_capped_fraction_m": "-", "tdpa_capped_fraction_s": "-",
+    "tdpa_capped_fraction_m": "-", "tdpa_capped_fraction_s": "-", "tdpa_carried_max_m_J": "J",
+    "tdpa_carried_max_s_J": "J", "tdpa_unapplied_fraction_m": "-", "tdpa_unapplied_fraction_s": "-",
+    # the scaled teleoperator's energy at its physical ports
+    "E_2port_min_J": "J", "E_2port_final_J": "J",
 }
 # metrics computed per window (``<name>_<window>``)
 WINDOWED_UNITS = {"e_P_max": "m", "e_P_rms": "m", "e_P_tip_max": "m", "e_P_tip_rms": "m", "e_F_max": "N",
-                  "e_F_rms": "N", "d_P_est_rms": "m/s^2", "d_F_est_rms": "N/s"}
+                  "e_F_rms": "N", "d_P_est_rms": "m/s^2", "d_F_est_rms": "N/s", "e_P_D_max": "m", "e_P_D_rms": "m",
+                  "e_F_D_max": "N", "e_F_D_rms": "N", "e_P_floor_max": "m", "e_P_floor_rms": "m"}
 WINDOWS = ("after_1s", "steady", "lifted")
 
 

@@ -37,7 +37,13 @@ def warm(scenario, controllers) -> dict:
     from teleop_mj import engine
     from teleop_mj.control.plugins import is_spec
 
-    if any(not is_spec(c) and engine.choose(scenario, c)[0] == "compiled" for c in controllers):
+    def compiled(c) -> bool:
+        try:
+            return engine.choose(scenario, c)[0] == "compiled"
+        except ValueError:  # a controller these settings do not fit: its run says so (a sweep's row, run's error)
+            return False
+
+    if any(not is_spec(c) and compiled(c) for c in controllers):
         from teleop_mj.engine.compiled import callback
 
         return callback()[1]

@@ -160,7 +160,7 @@ def test_compiled_halves_with_their_own_columns_give_the_same_network_row_on_the
     sc = preset("lift").replace({"sim.duration": 0.3, "channel.delay": 0.01, "passivity.tdpa": True})
     dt = sc.sim.steps_per_control * sc.sim.dt
     master, slave = build_named(sc, "pf").compiled()
-    assert master.log_names == ("F_c_m", "E_in_m", "E_out_m", "damping_m", "capped_m") and master.energy
+    assert master.log_names == ("F_c_m", "E_in_m", "E_out_m", "damping_m", "capped_m", "carried_m") and master.energy
     halves = two_sites(master, slave, sc, name="pf", dt=dt, seed=4)
     rp = simulate(sc.replace({"sim.engine": "python"}), halves, seed=4)
     rc = simulate(sc, "pf", seed=4)

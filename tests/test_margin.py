@@ -83,6 +83,9 @@ class Fake:
     def metrics(self):
         return self._m
 
+    def blocks(self, names, size):  # Result.blocks: the whole run as one block
+        yield {k: self.t if k == "t" else self.signals[k] for k in names}
+
 
 @pytest.mark.parametrize("fake, passes, text", [
     (Fake(), True, "lifts"),

@@ -47,6 +47,7 @@ def test_a_clipped_master_books_only_what_its_motor_applies():
     local, remote = LocalReading(q=0.1, dq=0.2), (-100.0, 0.0)
     free, twin = master(1e9), master(1e9)
     twin.port.constants = twin.port.constants._replace(act=0.0)  # observer only: the torque without damping
+    twin.reset()  # the block takes its constants at reset
     for h in (free, twin):
         h.send(local)
     tau_pc, tau_0 = free.step(local, remote), twin.step(local, remote)

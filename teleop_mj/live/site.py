@@ -104,7 +104,7 @@ class LiveSite:
                  stream: bool = False, stream_every: int = 1, plant=None, l: float = 0.0):
         self.half, self.ep, self.name, self.T, self.every = half, ep, name, period, every
         self.side = half.side
-        self.master = self.side == "master"
+        self.is_master = self.side == "master"
         self.local = LocalReading()
         self.peer_payload = peer_payload
         self.has_W = hasattr(half, "W")
@@ -123,7 +123,7 @@ class LiveSite:
 
     def step(self, m) -> tuple[float, float]:
         j, lc, ep, half = self.j, self.local, self.ep, self.half
-        if self.master:
+        if self.is_master:
             lc.t, lc.q, lc.dq, lc.f, lc.contact = m.t, m.q_m, m.dq_m, m.f_h, m.contact_h
         else:
             lc.t, lc.q, lc.dq, lc.f, lc.contact = m.t, m.q_s, m.dq_s, m.f_e, m.contact_e
@@ -145,7 +145,7 @@ class LiveSite:
         if self.stream and j % self.stream_every == 0:
             self.rows.append(self.view(m, held))
         self.j = j + 1
-        return (tau, 0.0) if self.master else (0.0, tau)
+        return (tau, 0.0) if self.is_master else (0.0, tau)
 
     def check_peer(self) -> None:
         """A BYE that is not "done" ends this site now; so does a peer silent for PEER_TIMEOUT."""
@@ -164,7 +164,7 @@ class LiveSite:
     def view(self, m, held) -> tuple:
         """(t, this site's position, force, torque, the peer's payload as held) for the live viewer."""
         rx = held.payload if held is not None else (math.nan,) * len(self.peer_payload)
-        if self.master:
+        if self.is_master:
             return (m.t, self.plant.s_h, self.l * m.q_m, m.f_h, self.tau, *rx)
         return (m.t, self.plant.s_e, self.l * m.q_s, m.f_e, self.tau, *rx)
 
