@@ -47,6 +47,26 @@ def constants(n, tsm, *, alpha, beta, l_m, l_s, tau_max, dt: float = 0.0) -> Law
 
 
 @jitable
+def position_law(c, e_P, de_P, f_1n, d_P_hat):
+    """The position loop, eqs. (26)-(27): (u_P, sigma) from the error e_P, its rate de_P, the nominal f_1n and
+    the observer's d_P_hat; |x|^p sign(x) written out (continuous through 0)."""
+    a = abs(de_P)
+    gamma, gamma2, rho_1 = c.gamma, c.gamma2, c.rho_1
+    sigma = e_P + c.c_1 * (a**gamma if de_P >= 0.0 else -(a**gamma))
+    reach = c.inv_c1g * (a**gamma2 if de_P >= 0.0 else -(a**gamma2))
+    tsm = c.eta_1 * (sigma**rho_1 if sigma >= 0.0 else -((-sigma) ** rho_1))
+    return -f_1n - d_P_hat - reach - c.K_P * sigma - tsm, sigma
+
+
+@jitable
+def force_law(c, e_F, f_2n, d_F_hat):
+    """The force loop, eq. (28): u_F from the error e_F its feedback terms see, the nominal f_2n and d_F_hat."""
+    rho_2 = c.rho_2
+    tsm_F = c.eta_2 * (e_F**rho_2 if e_F >= 0.0 else -((-e_F) ** rho_2))
+    return -f_2n - d_F_hat - tsm_F - c.K_F * e_F
+
+
+@jitable
 def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, e_F_lp, q_m, dq_m, q_s, dq_s, f_h, f_e,
          contact_h, contact_e, defer):
     """One control step on one measurement, with the observers' states (teleop_mj.laws.observer;
@@ -58,8 +78,8 @@ def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, e_F_lp, q_m,
     defer: leave the observers' update to ``observe`` at the next step (a split site, which learns the
     other site's applied torque only then); the states returned are then only estimated.
 
-    Written as one function (no helpers but the torque map's and the observers'): the Python engine
-    pays for every call."""
+    Written as one function (no helpers but the loops' laws, the torque map's and the observers'): the
+    Python engine pays for every call."""
     l_m, l_s, al_s = c.l_m, c.l_s, c.al_s
     bmq, bmdq, gm, inv_am = c.b_mn_q, c.b_mn_dq, c.g_mn, c.inv_a_mn
     bsq, bsdq, gs, inv_as = c.b_sn_q, c.b_sn_dq, c.g_sn, c.inv_a_sn
@@ -88,13 +108,7 @@ def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, e_F_lp, q_m,
         state_P = obs.estimate(spec_P, state_P, L_P, de_P)
         d_P_hat = state_P[1][0]
 
-    # position loop, eqs. (26)-(27); |x|^p sign(x) written out (continuous through 0)
-    a = abs(de_P)
-    gamma, gamma2, rho_1 = c.gamma, c.gamma2, c.rho_1
-    sigma = e_P + c.c_1 * (a**gamma if de_P >= 0.0 else -(a**gamma))
-    reach = c.inv_c1g * (a**gamma2 if de_P >= 0.0 else -(a**gamma2))
-    tsm = c.eta_1 * (sigma**rho_1 if sigma >= 0.0 else -((-sigma) ** rho_1))
-    u_P = -f_1n - d_P_hat - reach - c.K_P * sigma - tsm
+    u_P, sigma = position_law(c, e_P, de_P, f_1n, d_P_hat)
 
     # force loop, eq. (28), only while both contacts hold; its observer restarts at contact onset
     in_contact = contact_h and contact_e
@@ -104,13 +118,11 @@ def step(c, spec_P, L_P, state_P, spec_F, L_F, state_F, force_loop, e_F_lp, q_m,
                 state_F = obs.reset(spec_F, L_F, e_F)
             state_F = obs.estimate(spec_F, state_F, L_F, e_F)
             d_F_hat = state_F[1][0]
-        rho_2 = c.rho_2
         e_Fb = e_F  # what the feedback terms see: e_F, or (tsm.T_eF > 0) e_F low-passed, restarted at onset
         if c.lp_F:
             e_F_lp = e_F_lp + c.a_F * (e_F - e_F_lp) if force_loop else e_F
             e_Fb = e_F_lp
-        tsm_F = c.eta_2 * (e_Fb**rho_2 if e_Fb >= 0.0 else -((-e_Fb) ** rho_2))
-        u_F = -f_2n - d_F_hat - tsm_F - c.K_F * e_Fb
+        u_F = force_law(c, e_Fb, f_2n, d_F_hat)
     else:
         u_F = 0.0
 
