@@ -98,6 +98,8 @@ for _name, (_, _doc) in SPLITS.items():
     register(_name, _doc, applied(_name))
 for _name, _doc in ARCHITECTURES.items():
     register(_name, _doc, architecture(_name))
+register("endob-delay", "endob split into a slave position servo on the master's tip as received and a master force"
+         " servo on the slave's force as received (docs/endob_delay.md)", "teleop_mj.control.endob_delay:build")
 
 
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
