@@ -171,10 +171,13 @@ class CompiledHalf:
     def step(self, local, remote) -> float:
         got = remote is not None
         try:
-            tau, sat = half_outputs(self.law.py_step(self.law.constants, self.law.state,
-                                                     Local(local.t, local.q, local.dq, local.f, local.contact),
-                                                     tuple(remote) if got else self.remote_zeros, got))
+            r = self.law.py_step(self.law.constants, self.law.state,
+                                 Local(local.t, local.q, local.dq, local.f, local.contact),
+                                 tuple(remote) if got else self.remote_zeros, got)
+            tau, sat = half_outputs(r)
             tau, self.saturated = float(tau), 1.0 if sat else 0.0
+            if isinstance(r, tuple) and len(r) == len(HALF_OUTPUTS):  # the logged state, as the compiled engine's
+                self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = (float(v) for v in r[2:])
         except Exception as exc:
             raise ControllerError(local.t, f"controller {self.name!r}: {self.side} step() of {self.law.file}"
                                            f" raised {type(exc).__name__}: {exc}") from exc

@@ -1,0 +1,83 @@
+"""endob-delay (docs/endob_delay.md): one servo per site on the delayed errors e_P_D, e_F_D; both engines give the
+same bits; the loop both targets define is unstable beyond ~3 ms one way, and the damped variant holds it."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop_mj.engine import simulate
+from teleop_mj.metrics import E_F_BOUND, E_P_BOUND
+from teleop_mj.scenario import preset
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("endob_delay_script", ROOT / "scripts" / "endob_delay.py")
+script = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(script)
+DAMPED = "teleop_mj.control.endob_delay:damped"
+
+
+def run(delay, duration=1.0, controller="endob-delay", **over):
+    return simulate(preset("lift").replace({"channel.delay": delay, "sim.duration": duration, **over}), controller)
+
+
+def test_both_engines_give_the_same_bits():
+    over = {"channel.delay": 0.001, "sim.duration": 0.3}
+    rc = simulate(preset("lift").replace(over), "endob-delay")
+    rp = simulate(preset("lift").replace({**over, "sim.engine": "python"}), "endob-delay")
+    assert rc.engine["name"] == "compiled" and rp.engine["name"] == "python" and rc.status == rp.status == "ok"
+    assert set(rc.signals) == set(rp.signals) and {"e_P_D_s", "e_F_D_m", "a_m_rx"} <= set(rc.signals)
+    assert [k for k in rc.signals if not np.array_equal(rc.signals[k], rp.signals[k], equal_nan=True)] == []
+    assert np.abs(rc.signals["tau_s"]).max() > 1.0 and np.abs(rc.signals["tau_m"]).max() > 1.0
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.001])
+def test_each_site_drives_its_delayed_error_below_the_papers_bounds(delay):
+    """From 0.5 s to 1 s (both contacts closed, the operator pressing): the delayed errors, computed from the
+    signals with the realised ages, are below the paper's bounds; the slave's own logged e_P_D is the same
+    number; over a delay, the current e_P is not (the slave tracks where the master was, not where it is)."""
+    r = run(delay)
+    s, w = r.signals, r.t >= 0.5
+    e = script.delayed_errors(r)
+    assert np.all(s["contact_h"][w] > 0) and np.all(s["contact_e"][w] > 0) and not s["saturated"][w].any()
+    assert script.rms(e["e_P_D"], w) < E_P_BOUND and script.rms(e["e_F_D"], w) < E_F_BOUND
+    assert np.allclose(s["e_P_D_s"][w], e["e_P_D"][w], rtol=0, atol=1e-15)
+    assert np.array_equal(s["rx_age_s"][w], np.full(w.sum(), delay)) or delay == 0.0
+    if delay:
+        # e_P is bounded below by about |ds_m/dt| T: the physical floor, three orders above e_P_D
+        assert script.rms(s["e_P"], w) > 0.5 * script.rms(e["floor_P"], w) > 1e3 * script.rms(e["e_P_D"], w)
+    else:  # on a wire the delayed errors are the paper's own
+        assert np.array_equal(e["e_P_D"], s["e_P"]) and script.rms(s["e_P"], w) < E_P_BOUND
+
+
+def test_the_ideal_loop_is_stable_at_2_ms_and_not_at_3_ms():
+    """The loop that e_P_D = e_F_D = 0 defines (the controller cannot change it): its least stable mode."""
+    sc = preset("lift")
+    assert script.growth(sc, 0.002)[0] < 0 < script.growth(sc, 0.003)[0]
+    g, f = script.growth(sc, 0.01)
+    assert g > 20 and 10 < f < 13
+    assert script.growth(sc, 0.01, B=100.0)[0] < 0
+
+
+def band(r, w, lo=8.0, hi=15.0):
+    """(peak frequency [Hz], amplitude [N] of the largest sine) of f_h in [lo, hi] Hz over the window w."""
+    x = r.signals["f_h"][w] - r.signals["f_h"][w].mean()
+    win = np.hanning(x.size)
+    spec_ = np.abs(np.fft.rfft(x * win)) * 2 / win.sum()
+    f = np.fft.rfftfreq(x.size, r.sample_dt)
+    k = np.flatnonzero((f >= lo) & (f <= hi))
+    return f[k[np.argmax(spec_[k])]], spec_[k].max()
+
+
+def test_at_10_ms_the_servos_oscillate_as_the_ideal_loop_predicts_and_the_damper_holds_them():
+    r, rd = run(0.01), run(0.01, controller=DAMPED)
+    w = r.t >= 0.5
+    peak, amp = band(r, w)
+    assert 10 < peak < 13 and amp > 1.0, (peak, amp)
+    assert band(rd, w)[1] < 0.01 * amp
+    e = script.delayed_errors(rd)
+    assert script.rms(e["e_P_D"], w) < E_P_BOUND
+    # the damper's price: e_F_D is B ds_m, far above the bound
+    v = np.gradient(rd.signals["s_m"], rd.sample_dt)
+    assert script.rms(e["e_F_D"], w) == pytest.approx(100.0 * script.rms(v, w), rel=0.05)
