@@ -3,7 +3,6 @@
     python scripts/endob_delay.py                     # 0 (wire), 1 ms, 10 ms one way; 10 s each
     python scripts/endob_delay.py --delays 0 0.001 --controllers endob-delay --duration 10
     python scripts/endob_delay.py --ideal             # the loop both targets define: its growth rate per delay
-    python scripts/endob_delay.py --leak              # what a high-passed damper leaves in e_F_D at 10 ms
 
 Prints one row per run: lifts, RMS e_P_D and e_F_D (the delayed errors), RMS e_P and e_F, and the
 saturated fraction, each in the lifted window (teleop_mj.metrics.windows), plus the floor |ds_m/dt| T_fwd
@@ -26,6 +25,11 @@ import numpy as np
 
 import teleop_mj as tm
 from teleop_mj.metrics import E_F_BOUND, E_P_BOUND, windows
+
+
+DAMPED = "teleop_mj.control.endob_delay:damped"  # endob-delay with the master's tip damper (B_DAMPED)
+BAND = "teleop_mj.control.endob_delay:band_damped"  # the damper through a band-pass (BAND)
+NO_FF = "teleop_mj.control.endob_delay:without_ff"
 
 
 def delayed(x: np.ndarray, age: np.ndarray, dt: float) -> np.ndarray:
@@ -74,37 +78,51 @@ def row(r) -> dict:
     return out
 
 
-def ideal_loop(sc, T: float, B: float = 0.0, n_hp: int = 0, f_c: float = 1.0, dt: float = 1e-4) -> np.ndarray:
-    """The one-step matrix of the loop that e_P_D = 0 and e_F_D = -B HP(ds_m) define, linearised about the lifted
-    state (both contacts closed, gravity and the operator's path dropped: they do not change stability), Euler
-    at dt: the hand (eq. 4), the hand-master contact (eq. 2) with f_h imposed, the slave alpha s_s(t) = s_m(t - T)
-    pressing the body through eq. (3), the body (eq. 5), f_e back after T. HP: n_hp first-order high-passes at
-    f_c [Hz] (n_hp = 0: the plain damper B ds_m). State: s_h, ds_h, s_m, s_e, ds_e, the high-passes' low parts,
-    s_m and f_e over the last T / dt steps."""
+def band_pass(n: int, f0: float, Q: float):
+    """(A, B, C) of n second-order band-passes (w0/Q) s / (s^2 + (w0/Q) s + w0^2) in series (teleop_mj.laws.delay's
+    damper), continuous time; states (x_i, y_i), output the last y."""
+    w0 = 2 * math.pi * f0
+    A, Bv, C = np.zeros((2 * n, 2 * n)), np.zeros(2 * n), np.zeros(2 * n)
+    for i in range(n):
+        A[2 * i, 2 * i + 1], A[2 * i + 1, 2 * i], A[2 * i + 1, 2 * i + 1] = 1.0, -w0 * w0, -w0 / Q
+        if i:
+            A[2 * i + 1, 2 * i - 1] = w0 / Q
+    Bv[1], C[-1] = w0 / Q, 1.0
+    return A, Bv, C
+
+
+def ideal_loop(sc, T: float, B: float = 0.0, band=None, dt: float = 1e-4) -> np.ndarray:
+    """The one-step matrix of the loop that e_P_D = 0 and e_F_D = -B w define (w = ds_m, or ds_m through
+    band = (n, f0, Q) band-passes), linearised about the lifted state (both contacts closed; gravity and the
+    operator's path dropped: they do not change stability), Euler at dt: the hand (eq. 4), the hand-master
+    contact (eq. 2) with f_h imposed, the slave alpha s_s(t) = s_m(t - T) pressing the body through eq. (3),
+    the body (eq. 5), f_e back after T. State: s_h, ds_h, s_m, s_e, ds_e, the band-passes', s_m and f_e over
+    the last T / dt steps."""
     op, ct, M_e = sc.operator, sc.contact, sc.body.M_e
     al, be = sc.teleop.alpha, sc.teleop.beta
-    N, wc = int(round(T / dt)), 2 * math.pi * f_c
-    n0 = 5 + n_hp
+    Af, Bf, Cf = band_pass(*band) if band else (np.zeros((0, 0)), np.zeros(0), np.zeros(0))
+    N, nf = int(round(T / dt)), Af.shape[0]
+    n0 = 5 + nf
     n = n0 + 2 * N
     unit = np.eye(n)
     xh, vh, xm, xe, ve = unit[:5]
-    low = unit[5:n0]
+    zf = unit[5:n0]
     past_m = lambda i: unit[n0 + i - 1] if i >= 1 else xm  # s_m(k - i)
     past_f = lambda i: unit[n0 + N + i - 1]  # f_e(k - i)
     xs = past_m(N) / al
     vs = (past_m(N - 1) - past_m(N)) / dt / al
     fe = ct.D_e * (vs - ve) + ct.K_e * (xs - xe)
     Kx = ct.K_h * (xm - xh)
-    # f_h = -beta f_e(k - N) - B (ds_m - sum of the lows), ds_m = ds_h + (f_h - K_h (s_m - s_h)) / D_h
-    fh = (-be * past_f(N) - B * (vh - Kx / ct.D_h - low.sum(axis=0))) / (1 + B / ct.D_h)
+    if band:  # w from the band-passes' state: no feed-through
+        fh = -be * past_f(N) - B * (Cf @ zf)
+    else:  # f_h = -beta f_e(k - N) - B ds_m, ds_m = ds_h + (f_h - K_h (s_m - s_h)) / D_h
+        fh = (-be * past_f(N) - B * (vh - Kx / ct.D_h)) / (1 + B / ct.D_h)
     vm = vh + (fh - Kx) / ct.D_h
     A = np.zeros((n, n))
     A[0], A[1] = xh + dt * vh, vh + dt * (-op.k_h * vh - op.b_h * xh + op.lambda_h * fh) / op.M_h
     A[2], A[3], A[4] = xm + dt * vm, xe + dt * ve, ve + dt * fe / M_e
-    passed = np.zeros(n)
-    for i in range(n_hp):  # stage i high-passes ds_m less the stages before it
-        A[5 + i] = low[i] + dt * wc * (vm - passed - low[i])
-        passed = passed + low[i]
+    if nf:
+        A[5:n0] = zf + dt * (Af @ zf + np.outer(Bf, vm))
     A[n0] = xm
     A[n0 + N] = fe
     for i in range(2, N + 1):
@@ -121,37 +139,16 @@ def growth(sc, T: float, **kw) -> tuple[float, float]:
 
 
 def ideal_table(sc) -> None:
-    print("The loop e_P_D = 0, e_F_D = -B HP(ds_m) (linearised, lifted): least stable mode, growth [1/s] @ [Hz]")
-    cases = [(0.0, 0), (50.0, 0), (100.0, 0), (200.0, 4)]
-    print("| one-way delay | " + " | ".join(f"B = {B:g}{f' HP^{n} 1 Hz' if n else ''}" for B, n in cases) + " |")
+    from teleop_mj.control.endob_delay import B_DAMPED, BAND
+
+    print("The loop e_P_D = 0, e_F_D = -B w (linearised, lifted): least stable mode, growth [1/s] @ [Hz]")
+    cases = [(0.0, None), (50.0, None), (B_DAMPED, None), (BAND[0], BAND[1:])]
+    print("| one-way delay | " + " | ".join(f"B = {B:g}" + (f", {b[0]} band-pass {b[1]:g} Hz Q {b[2]:g}" if b else "")
+                                         for B, b in cases) + " |")
     print("|---" * (len(cases) + 1) + "|")
     for T in (0.001, 0.002, 0.003, 0.005, 0.01):
-        cells = [growth(sc, T, B=B, n_hp=n) for B, n in cases]
+        cells = [growth(sc, T, B=B, band=b) for B, b in cases]
         print(f"| {T * 1e3:g} ms | " + " | ".join(f"{g:+.2f} @ {f:.1f}" for g, f in cells) + " |", flush=True)
-
-
-def high_passed(v: np.ndarray, n: int, f_c: float, dt: float) -> np.ndarray:
-    """v through n first-order high-passes at f_c [Hz] (the ideal loop's, Euler at dt)."""
-    a = 2 * math.pi * f_c * dt
-    for _ in range(n):
-        out, low = np.empty_like(v), 0.0
-        for k in range(v.size):
-            out[k] = v[k] - low
-            low += a * (v[k] - low)
-        v = out
-    return v
-
-
-def leak_table(duration: float) -> None:
-    sc = tm.preset("lift").replace({"channel.delay": 0.01, "sim.duration": duration})
-    r = tm.simulate(sc, "teleop_mj.control.endob_delay:damped")
-    w, dt = windows(r)["lifted"], r.sample_dt
-    v = np.gradient(r.signals["s_m"], dt)
-    print(f"10 ms one way, the damped variant's ds_m in its lifted window (RMS {rms(v, w):.3g} m/s): RMS of the"
-          " force a damper on it adds to e_F_D [N]")
-    print("| damper | RMS [N] |\n|---|---|")
-    for B, n in ((100.0, 0), (100.0, 1), (100.0, 2), (200.0, 3), (200.0, 4)):
-        print(f"| B = {B:g}{f' HP^{n} 1 Hz' if n else ''} | {rms(B * high_passed(v, n, 1.0, dt), w):.3g} |")
 
 
 def fmt(v) -> str:
@@ -161,16 +158,13 @@ def fmt(v) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--delays", type=float, nargs="+", default=[0.0, 0.001, 0.01], help="one-way delays [s]")
-    ap.add_argument("--controllers", nargs="+", default=["endob-applied", "endob-delay"])
+    ap.add_argument("--controllers", nargs="+", default=["endob-applied", "endob-delay", DAMPED, BAND],
+                    help="built-in names or plugin specs")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     ap.add_argument("--ideal", action="store_true", help="only the ideal loop's growth rates (no runs)")
-    ap.add_argument("--leak", action="store_true", help="only what a (high-passed) damper adds to e_F_D at 10 ms")
     a = ap.parse_args(argv)
     if a.ideal:
         ideal_table(tm.preset("lift"))
-        return 0
-    if a.leak:
-        leak_table(a.duration)
         return 0
     cols = ("lifts", "s_e_max", "window_s", "e_P_D", "e_P_D_max", "e_F_D", "e_F_D_max", "floor_P", "e_P", "e_F",
             "saturated")
@@ -186,7 +180,9 @@ def main(argv=None) -> int:
             ok = (x["lifts"] >= 1 and x["e_P_D"] is not None and x["e_P_D"] <= E_P_BOUND
                   and x["e_F_D"] <= E_F_BOUND)
             name = "wire" if d == 0 else f"{d * 1e3:g} ms"
-            print(f"| {name} | {c} | " + " | ".join(fmt(x[k]) for k in cols) + f" | {'met' if ok else 'not met'} |",
+            label = {DAMPED: "endob-delay, damped", BAND: "endob-delay, band-damped",
+                     NO_FF: "endob-delay, no feed-forward"}.get(c, c)
+            print(f"| {name} | {label} | " + " | ".join(fmt(x[k]) for k in cols) + f" | {'met' if ok else 'not met'} |",
                   flush=True)
     return 0
 

@@ -15,17 +15,18 @@ ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("endob_delay_script", ROOT / "scripts" / "endob_delay.py")
 script = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(script)
-DAMPED = "teleop_mj.control.endob_delay:damped"
+DAMPED, BAND = "teleop_mj.control.endob_delay:damped", "teleop_mj.control.endob_delay:band_damped"
 
 
 def run(delay, duration=1.0, controller="endob-delay", **over):
     return simulate(preset("lift").replace({"channel.delay": delay, "sim.duration": duration, **over}), controller)
 
 
-def test_both_engines_give_the_same_bits():
+@pytest.mark.parametrize("name", ["endob-delay", BAND])
+def test_both_engines_give_the_same_bits(name):
     over = {"channel.delay": 0.001, "sim.duration": 0.3}
-    rc = simulate(preset("lift").replace(over), "endob-delay")
-    rp = simulate(preset("lift").replace({**over, "sim.engine": "python"}), "endob-delay")
+    rc = simulate(preset("lift").replace(over), name)
+    rp = simulate(preset("lift").replace({**over, "sim.engine": "python"}), name)
     assert rc.engine["name"] == "compiled" and rp.engine["name"] == "python" and rc.status == rp.status == "ok"
     assert set(rc.signals) == set(rp.signals) and {"e_P_D_s", "e_F_D_m", "a_m_rx"} <= set(rc.signals)
     assert [k for k in rc.signals if not np.array_equal(rc.signals[k], rp.signals[k], equal_nan=True)] == []
@@ -57,7 +58,7 @@ def test_the_ideal_loop_is_stable_at_2_ms_and_not_at_3_ms():
     assert script.growth(sc, 0.002)[0] < 0 < script.growth(sc, 0.003)[0]
     g, f = script.growth(sc, 0.01)
     assert g > 20 and 10 < f < 13
-    assert script.growth(sc, 0.01, B=100.0)[0] < 0
+    assert script.growth(sc, 0.01, B=100.0)[0] < 0 and script.growth(sc, 0.01, B=100.0, band=(1, 8.0, 0.5))[0] < 0
 
 
 def band(r, w, lo=8.0, hi=15.0):

@@ -14,6 +14,7 @@ Only the paper's kinematics s = l q (nominal.kinematics = "linear").
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 
 import numpy as np
@@ -28,14 +29,15 @@ from teleop_mj.laws import observer as observer_law
 
 W = observer_law.WIDTH
 # the paper's law constants (teleop_mj.laws.tsm.Law), the site's observer (spec, gains), the acceleration
-# feed-forward on (1.0) or off, the master's tip damper B [N s/m] (0: none)
-Site = namedtuple("Site", ("law", "spec", "L", "ff", "B"))
+# feed-forward on (1.0) or off, the master's tip damper (teleop_mj.laws.delay.Damper; B = 0: none)
+Site = namedtuple("Site", ("law", "spec", "L", "ff", "damper"))
 # the state: the observer's (z, eps); the force loop on (master); the latest step's logged values; the
-# nominal tip acceleration of the master's latest step (master)
-X_OBS, X_LOOP, X_E, X_U, X_D, X_A = 0, 2 * W, 2 * W + 1, 2 * W + 2, 2 * W + 3, 2 * W + 4
-X_SIZE = 2 * W + 5
+# nominal tip acceleration of the master's latest step, its damper's band-pass state (master)
+X_OBS, X_LOOP, X_E, X_U, X_D, X_A, X_Z = 0, 2 * W, 2 * W + 1, 2 * W + 2, 2 * W + 3, 2 * W + 4, 2 * W + 5
+X_SIZE = 2 * W + 9  # the damper's band-passes: 4 floats at X_Z
 FF = True  # the default: the slave feeds the received acceleration forward
-B_DAMPED = 100.0  # N s/m: the damped variant's tip damper (docs/endob_delay.md)
+B_DAMPED = 100.0  # N s/m: the damped variant's plain tip damper (docs/endob_delay.md)
+BAND = (100.0, 1, 8.0, 0.5)  # the band-passed variant's damper: B [N s/m], sections, centre [Hz], Q
 
 
 @jitable
@@ -59,9 +61,11 @@ def master_step(c, x, local, remote, got):
     contact = False  # both contacts hold: its own and the slave's as received
     if local.contact and got:
         contact = remote[1] > 0.5
-    tau, sat, u_F, d_hat, e, state = delay_law.master_step(c.law, c.spec, c.L, load(x), x[X_LOOP] != 0.0, local.q,
-                                                           local.dq, local.f, g, 0.0, contact, c.B)
+    tau, sat, u_F, d_hat, e, state, z = delay_law.master_step(c.law, c.spec, c.L, load(x), x[X_LOOP] != 0.0,
+                                                              local.q, local.dq, local.f, g, 0.0, contact, c.damper,
+                                                              block(x, X_Z, 4))
     keep(x, state, e, u_F, d_hat)
+    store(x, X_Z, z)
     x[X_LOOP] = 1.0 if contact else 0.0
     law = c.law  # the tip's nominal acceleration under the torque applied, for the slave's feed-forward
     x[X_A] = law.l_m * (tau - law.b_mn_q * local.q - law.b_mn_dq * local.dq - law.g_mn - local.f * law.l_m) * law.inv_a_mn
@@ -96,9 +100,18 @@ def state(spec, L) -> np.ndarray:
     return x
 
 
-def halves(scenario, *, l_m, l_s, dt, ff: bool = FF, B: float = 0.0) -> tuple[CompiledHalf, CompiledHalf]:
-    """(master, slave) for this scenario (the paper's gains and observer order: observer.r, o_P, o_F); B [N s/m]
-    a damper at the master's tip, which the master's force servo adds to -beta f_e as received (0: none)."""
+def damper(B: float, n: int = 0, f0: float = 0.0, Q: float = 1.0, *, dt: float) -> delay_law.Damper:
+    """The master's tip damper: B [N s/m] on ds_m (n = 0) or on ds_m through n = 1, 2 band-passes at f0 [Hz]."""
+    if n not in (0, 1, 2):
+        raise ValueError(f"endob-delay damper: n = {n}: 0 (plain) or 1, 2 band-pass sections")
+    w0 = 2 * math.pi * f0
+    return delay_law.Damper(float(B), float(n), w0 * w0, w0 / Q if n else 0.0, dt)
+
+
+def halves(scenario, *, l_m, l_s, dt, ff: bool = FF, damping=None) -> tuple[CompiledHalf, CompiledHalf]:
+    """(master, slave) for this scenario (the paper's gains and observer order: observer.r, o_P, o_F); damping:
+    the master's tip damper (``damper``), whose force the master's servo adds to -beta f_e as received (None:
+    none)."""
     if scenario.nominal.kinematics != "linear":
         raise ValueError("endob-delay: nominal.kinematics = 'sine' is not supported; use 'linear' (s = l q)")
     if scenario.passivity.tdpa:
@@ -106,8 +119,8 @@ def halves(scenario, *, l_m, l_s, dt, ff: bool = FF, B: float = 0.0) -> tuple[Co
                          " forces, not a power pair at a port; set passivity.tdpa = false")
     law = make_controller("endob", scenario, l_m=l_m, l_s=l_s, dt=dt)
     P, F = law.observer_P, law.observer_F
-    sm = Site(law.constants, F.spec, tuple(F.L_w), 1.0 if ff else 0.0, float(B))
-    ss = Site(law.constants, P.spec, tuple(P.L_w), 1.0 if ff else 0.0, 0.0)
+    sm = Site(law.constants, F.spec, tuple(F.L_w), 1.0 if ff else 0.0, damping or delay_law.NO_DAMPER)
+    ss = Site(law.constants, P.spec, tuple(P.L_w), 1.0 if ff else 0.0, delay_law.NO_DAMPER)
     master = CompiledHalf("master", master_send, master_step, sm, state(F.spec, sm.L), ("q_m", "dq_m", "a_m"),
                           name="endob-delay", log=master_log, log_names=("e_F_D_m", "d_F_hat_m"))
     slave = CompiledHalf("slave", slave_send, slave_step, ss, state(P.spec, ss.L), ("f_e", "contact_e"),
@@ -124,4 +137,19 @@ def damped(scenario, *, l_m, l_s, dt):
     """The variant with the master's tip damper B_DAMPED, as a plugin factory
     (--controller teleop_mj.control.endob_delay:damped): beyond ~3 ms one way the loop with both delayed errors
     at 0 is unstable, and the damper trades e_F_D for a loop that holds (docs/endob_delay.md)."""
-    return halves(scenario, l_m=l_m, l_s=l_s, dt=dt, B=B_DAMPED)
+    return halves(scenario, l_m=l_m, l_s=l_s, dt=dt, damping=damper(B_DAMPED, dt=dt))
+
+
+def band_damped(scenario, *, l_m, l_s, dt):
+    """The variant whose tip damper acts only through BAND's band-passes on ds_m, as a plugin factory
+    (--controller teleop_mj.control.endob_delay:band_damped): it leaves less of the operator's motion in e_F_D
+    than the plain damper (docs/endob_delay.md)."""
+    B, n, f0, Q = BAND
+    return halves(scenario, l_m=l_m, l_s=l_s, dt=dt, damping=damper(B, n, f0, Q, dt=dt))
+
+
+def without_ff(scenario, *, l_m, l_s, dt):
+    """endob-delay without the acceleration feed-forward, as a plugin factory
+    (--controller teleop_mj.control.endob_delay:without_ff): the slave's observer estimates the reference's
+    whole acceleration (docs/endob_delay.md: what the feed-forward buys)."""
+    return halves(scenario, l_m=l_m, l_s=l_s, dt=dt, ff=False)

@@ -26,6 +26,8 @@ teleop_mj.laws.observer's.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 from teleop_mj.laws import jitable
 from teleop_mj.laws import observer as obs
 from teleop_mj.laws import tsm
@@ -61,18 +63,42 @@ def slave_step(c, spec, L, state, q_s, dq_s, f_e, r, dr, a_r_ff):
     return tau, sat, u_P, d_hat, e, state
 
 
+# the master's tip damper: B [N s/m]; n = 0 a plain damper on ds_m, n = 1, 2 that many second-order band-passes
+# (w0/Q) s / (s^2 + (w0/Q) s + w0^2) in series on ds_m (w0sq = w0^2, a = w0/Q), Euler at dt
+Damper = namedtuple("Damper", ("B", "n", "w0sq", "a", "dt"))
+NO_DAMPER = Damper(0.0, 0.0, 0.0, 0.0, 1.0)
+
+
 @jitable
-def master_step(c, spec, L, state, force_loop, q_m, dq_m, f_h, g, dg_ff, in_contact, B):
-    """The master's force servo on e_F_D + B ds_m = f_h + g + B l_m dq_m (g = beta f_e as received; dg_ff: the
-    rate of g the site assumes; B >= 0 a damper at the master's tip, 0: the servo on e_F_D itself), only while
-    both contacts hold (in_contact: its own and the slave's as received; the observer restarts at onset, as the
-    paper's); otherwise u_F = 0. The damper's rate B dds_m joins D_hn dds_m in u_F and f_2n, as if the hand's
-    contact damping were D_hn + B. (tau_m, saturated, u_F, d_F_hat, the servo's error, state)."""
-    e = f_h + g + B * c.l_m * dq_m
+def band_pass(d, z, v):
+    """The damper's band-passes on v = ds_m: (w, dw/dt, the next state); z = (x_1, y_1, x_2, y_2), w the last
+    stage's y at this step (no feed-through: w does not depend on this step's v)."""
+    x1, y1, x2, y2 = z
+    dy1 = -d.w0sq * x1 - d.a * y1 + d.a * v
+    if d.n < 1.5:
+        return y1, dy1, (x1 + d.dt * y1, y1 + d.dt * dy1, 0.0, 0.0)
+    dy2 = -d.w0sq * x2 - d.a * y2 + d.a * y1
+    return y2, dy2, (x1 + d.dt * y1, y1 + d.dt * dy1, x2 + d.dt * y2, y2 + d.dt * dy2)
+
+
+@jitable
+def master_step(c, spec, L, state, force_loop, q_m, dq_m, f_h, g, dg_ff, in_contact, d, z):
+    """The master's force servo on e_F_D + B w = f_h + g + B w (g = beta f_e as received; dg_ff: the rate of g
+    the site assumes; d: its tip damper, w = ds_m (d.n = 0) or ds_m band-passed, z the band-passes' state; B = 0:
+    the servo on e_F_D itself), only while both contacts hold (in_contact: its own and the slave's as received;
+    the observer restarts at onset, as the paper's); otherwise u_F = 0. A plain damper's rate B dds_m joins
+    D_hn dds_m in u_F and f_2n, as if the hand's contact damping were D_hn + B; a band-passed one's rate is
+    known from its state and joins f_2n. (tau_m, saturated, u_F, d_F_hat, the servo's error, state, z)."""
+    v = c.l_m * dq_m
+    Dl, w, dw = c.Dl_m, v, 0.0
+    if d.n > 0.5:
+        w, dw, z = band_pass(d, z, v)
+    else:
+        Dl = c.Dl_m + d.B * c.l_m
+    e = f_h + g + d.B * w
     u_F = d_hat = 0.0
     if in_contact:
-        Dl = c.Dl_m + B * c.l_m
-        f_2n = -Dl * (f_h * c.l_m + c.b_mn_q * q_m + c.b_mn_dq * dq_m + c.g_mn) * c.inv_a_mn + dg_ff
+        f_2n = -Dl * (f_h * c.l_m + c.b_mn_q * q_m + c.b_mn_dq * dq_m + c.g_mn) * c.inv_a_mn + dg_ff + d.B * dw
         if spec.present:
             if not force_loop:
                 state = obs.reset(spec, L, e)
@@ -83,5 +109,5 @@ def master_step(c, spec, L, state, force_loop, q_m, dq_m, f_h, g, dg_ff, in_cont
         u_applied = Dl * tau * c.inv_a_mn if sat else u_F
         if spec.present:
             state = obs.update(spec, state, L, u_applied + f_2n)
-        return tau, sat, u_F, d_hat, e, state
-    return 0.0, False, u_F, d_hat, e, state
+        return tau, sat, u_F, d_hat, e, state, z
+    return 0.0, False, u_F, d_hat, e, state, z
