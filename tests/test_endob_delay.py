@@ -36,14 +36,15 @@ def test_both_engines_give_the_same_bits(name):
 @pytest.mark.parametrize("delay", [0.0, 0.001])
 def test_each_site_drives_its_delayed_error_below_the_papers_bounds(delay):
     """From 0.5 s to 1 s (both contacts closed, the operator pressing): the delayed errors, computed from the
-    signals with the realised ages, are below the paper's bounds; the slave's own logged e_P_D is the same
-    number; over a delay, the current e_P is not (the slave tracks where the master was, not where it is)."""
+    signals with the realised ages, are below the paper's bounds; the sites' own logged e_P_D and e_F_D are the
+    same numbers; over a delay, the current e_P is not (the slave tracks where the master was, not where it is)."""
     r = run(delay)
     s, w = r.signals, r.t >= 0.5
     e = script.delayed_errors(r)
     assert np.all(s["contact_h"][w] > 0) and np.all(s["contact_e"][w] > 0) and not s["saturated"][w].any()
     assert script.rms(e["e_P_D"], w) < E_P_BOUND and script.rms(e["e_F_D"], w) < E_F_BOUND
     assert np.allclose(s["e_P_D_s"][w], e["e_P_D"][w], rtol=0, atol=1e-15)
+    assert np.allclose(s["e_F_D_m"][w], e["e_F_D"][w], rtol=0, atol=1e-12)  # the master's own, B = 0
     assert np.array_equal(s["rx_age_s"][w], np.full(w.sum(), delay)) or delay == 0.0
     if delay:
         # e_P is bounded below by about |ds_m/dt| T: the physical floor, three orders above e_P_D
@@ -82,3 +83,33 @@ def test_at_10_ms_the_servos_oscillate_as_the_ideal_loop_predicts_and_the_damper
     # the damper's price: e_F_D is B ds_m, far above the bound
     v = np.gradient(rd.signals["s_m"], rd.sample_dt)
     assert script.rms(e["e_F_D"], w) == pytest.approx(100.0 * script.rms(v, w), rel=0.05)
+
+
+@pytest.mark.parametrize("kicked", ["master", "slave"])
+def test_a_change_at_one_site_reaches_the_other_no_sooner_than_the_delay(kicked):
+    """Causality: an extra torque at one site from t0 on leaves the other site's torque bit for bit as it was
+    until t0 + T (that site's data of t0 arrives T later), and changes it afterwards."""
+    from teleop_mj.control import endob_delay
+    from teleop_mj.control.form import CompiledHalf
+    from teleop_mj.control.registry import two_sites
+    from teleop_mj.physics.geometry import L_M, L_S
+
+    t0, T = 0.02, 0.001
+    sc = preset("lift").replace({"channel.delay": T, "sim.duration": 0.05, "sim.engine": "python"})
+    dt = sc.sim.steps_per_control * sc.sim.dt
+
+    class Kicked(CompiledHalf):
+        def step(self, local, remote):
+            return super().step(local, remote) + (1.0 if local.t >= t0 - 1e-12 else 0.0)
+
+    def run_(kick):
+        m, s = endob_delay.halves(sc, l_m=L_M, l_s=L_S, dt=dt)
+        if kick:
+            (m if kicked == "master" else s).__class__ = Kicked
+        return simulate(sc, two_sites(m, s, sc, name="endob-delay", dt=dt, seed=0))
+
+    a, b = run_(False), run_(True)
+    other = "tau_s" if kicked == "master" else "tau_m"
+    differs = np.flatnonzero(a.signals[other] != b.signals[other])
+    assert differs.size and a.t[differs[0]] >= t0 + T - 1e-9, a.t[differs[0]] if differs.size else None
+    assert a.t[differs[0]] <= t0 + T + 2 * dt + 1e-9  # and it does arrive
