@@ -143,12 +143,18 @@ def ideal_table(sc) -> None:
 
     print("The loop e_P_D = 0, e_F_D = -B w (linearised, lifted): least stable mode, growth [1/s] @ [Hz]")
     cases = [(0.0, None), (50.0, None), (B_DAMPED, None), (BAND[0], BAND[1:])]
+    dt = sc.sim.steps_per_control * sc.sim.dt  # the control period: the delays' whole steps
     print("| one-way delay | " + " | ".join(f"B = {B:g}" + (f", {b[0]} band-pass {b[1]:g} Hz Q {b[2]:g}" if b else "")
                                          for B, b in cases) + " |")
     print("|---" * (len(cases) + 1) + "|")
     for T in (0.001, 0.002, 0.003, 0.005, 0.01):
-        cells = [growth(sc, T, B=B, band=b) for B, b in cases]
+        cells = [growth(sc, T, B=B, band=b, dt=dt) for B, b in cases]
         print(f"| {T * 1e3:g} ms | " + " | ".join(f"{g:+.2f} @ {f:.1f}" for g, f in cells) + " |", flush=True)
+    n = 1  # the longest delay, in whole control steps, at which the loop with both targets met is stable
+    while growth(sc, (n + 1) * dt, dt=dt)[0] < 0:
+        n += 1
+    print(f"The loop with both targets met (B = 0) is stable up to {n} control steps one way ({n * dt * 1e3:g} ms)"
+          f" and unstable from {n + 1} ({(n + 1) * dt * 1e3:g} ms).")
 
 
 def fmt(v) -> str:

@@ -1,5 +1,5 @@
 """endob-delay (docs/endob_delay.md): one servo per site on the delayed errors e_P_D, e_F_D; both engines give the
-same bits; the loop both targets define is unstable beyond ~3 ms one way, and the damped variant holds it."""
+same bits; the loop both targets define is unstable from 2.7 ms one way, and the damped variant holds it."""
 
 import importlib.util
 from pathlib import Path
@@ -53,10 +53,10 @@ def test_each_site_drives_its_delayed_error_below_the_papers_bounds(delay):
         assert np.array_equal(e["e_P_D"], s["e_P"]) and script.rms(s["e_P"], w) < E_P_BOUND
 
 
-def test_the_ideal_loop_is_stable_at_2_ms_and_not_at_3_ms():
+def test_the_ideal_loop_is_stable_up_to_26_steps_one_way_and_not_from_27():
     """The loop that e_P_D = e_F_D = 0 defines (the controller cannot change it): its least stable mode."""
     sc = preset("lift")
-    assert script.growth(sc, 0.002)[0] < 0 < script.growth(sc, 0.003)[0]
+    assert script.growth(sc, 0.0026)[0] < 0 < script.growth(sc, 0.0027)[0]
     g, f = script.growth(sc, 0.01)
     assert g > 20 and 10 < f < 13
     assert script.growth(sc, 0.01, B=100.0)[0] < 0 and script.growth(sc, 0.01, B=100.0, band=(1, 8.0, 0.5))[0] < 0

@@ -10,6 +10,10 @@ before the one it tracks, as received (the master computes it from the torque it
 Packets: master -> slave (q_m, dq_m, a_m) with a_m that nominal acceleration; slave -> master (f_e,
 contact_e). Before the first packet a site takes the other at rest (r = 0, no slave contact).
 Only the paper's kinematics s = l q (nominal.kinematics = "linear").
+
+Variants, as plugin factories (--controller teleop_mj.control.endob_delay:NAME): ``damped`` and
+``band_damped`` add a damper at the master's tip, which holds the loop from 2.7 ms one way on, where the
+loop with both delayed errors at 0 is unstable; ``without_ff`` drops the feed-forward.
 """
 
 from __future__ import annotations
@@ -135,7 +139,7 @@ def build(scenario, *, l_m, l_s, dt, seed):
 
 def damped(scenario, *, l_m, l_s, dt):
     """The variant with the master's tip damper B_DAMPED, as a plugin factory
-    (--controller teleop_mj.control.endob_delay:damped): beyond ~3 ms one way the loop with both delayed errors
+    (--controller teleop_mj.control.endob_delay:damped): from 2.7 ms one way on the loop with both delayed errors
     at 0 is unstable, and the damper trades e_F_D for a loop that holds (docs/endob_delay.md)."""
     return halves(scenario, l_m=l_m, l_s=l_s, dt=dt, damping=damper(B_DAMPED, dt=dt))
 
