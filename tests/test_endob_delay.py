@@ -22,7 +22,7 @@ def run(delay, duration=1.0, controller="endob-delay", **over):
     return simulate(preset("lift").replace({"channel.delay": delay, "sim.duration": duration, **over}), controller)
 
 
-@pytest.mark.parametrize("name", ["endob-delay", BAND])
+@pytest.mark.parametrize("name", ["endob-delay", DAMPED, BAND])
 def test_both_engines_give_the_same_bits(name):
     over = {"channel.delay": 0.001, "sim.duration": 0.3}
     rc = simulate(preset("lift").replace(over), name)
