@@ -127,9 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     run = sub.add_parser("run", help="simulate one scenario with one controller")
     _scenario_options(run)
-    run.add_argument("--controller", default="endob", metavar="NAME|SPEC",
-                     help="bilateral controller (default endob): a built-in name, an installed plugin, module:factory or"
-                          " file.py:factory (see `teleop-mj controllers`)")
+    run.add_argument("--controller", default=None, metavar="NAME|SPEC",
+                     help="bilateral controller (default endob, or the preset's: lift-100ms runs endob-passive): a"
+                          " built-in name, an installed plugin, module:factory or file.py:factory (see `teleop-mj"
+                          " controllers`)")
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario and tabulate their metrics")
     _scenario_options(cmp_)
     cmp_.add_argument("--controllers", default=",".join(METHODS), metavar="A,B,...",
@@ -205,6 +206,7 @@ def cmd_run(args, argv) -> int:
     from teleop_mj import runner
 
     sc = resolve_scenario(args)
+    args.controller = args.controller or scenario_mod.default_controller(sc)
     engine.check(args.controller, sc, seed=args.seed)
     out = args.out or _default_out(sc.name, runner.folder_name(args.controller))
     check_out(out, force=args.force)

@@ -118,7 +118,17 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
               {"teleop.beta": 0.1}),
     "lift-cycles": ("12 lift cycles of the lift scenario in 120 s, logged at 1 kHz (a long run)",
                     {"teleop.beta": 0.04, "operator.cycles": 12, "sim.duration": 120.0, "sim.log_every": 10}),
+    "lift-100ms": ("the lift over a 100 ms round trip (50 ms each way) with endob-passive, the paper's method split"
+                   " causally inside a passivity layer (docs/passivity_layer.md)",
+                   {"teleop.beta": 0.04, "channel.delay": 0.05, "tsm.eta_2": 2.0, "passivity.a_max": 0.005}),
 }
+# the controller `teleop-mj run` takes for a preset when --controller is not given (else endob)
+CONTROLLERS = {"lift-100ms": "endob-passive"}
+
+
+def default_controller(scenario) -> str:
+    """The controller a run of ``scenario`` takes when none is named: its preset's (CONTROLLERS), else endob."""
+    return CONTROLLERS.get(scenario.name, "endob")
 
 
 def preset(name: str) -> Scenario:
