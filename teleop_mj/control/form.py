@@ -120,6 +120,14 @@ def half_outputs(r) -> tuple:
     return r, 0.0
 
 
+def half_state(r) -> tuple:
+    """The logged controller state (u_P, u_F, d_P_hat, d_F_hat) of a CompiledHalf step's return: zeros unless it
+    returned HALF_OUTPUTS in full (as the compiled engine logs them)."""
+    if isinstance(r, tuple) and len(r) == len(HALF_OUTPUTS):
+        return float(r[2]), float(r[3]), float(r[4]), float(r[5])
+    return 0.0, 0.0, 0.0, 0.0
+
+
 class CompiledHalf:
     """One site's half in the compiled form (the module docstring): ``send(c, x, local) -> PAYLOAD floats`` and
     ``step(c, x, local, remote, got) -> tau`` or ``(tau, saturated)``, its constants and its state's initial
@@ -163,6 +171,7 @@ class CompiledHalf:
     def reset(self) -> None:
         self.law.reset()
         self.saturated = 0.0
+        self.u_P = self.u_F = self.d_P_hat = self.d_F_hat = 0.0
 
     def send(self, local) -> tuple:
         return checked_payload(self.name, self.side, local.t, len(self.PAYLOAD), lambda: self.py_send(
@@ -171,10 +180,12 @@ class CompiledHalf:
     def step(self, local, remote) -> float:
         got = remote is not None
         try:
-            tau, sat = half_outputs(self.law.py_step(self.law.constants, self.law.state,
-                                                     Local(local.t, local.q, local.dq, local.f, local.contact),
-                                                     tuple(remote) if got else self.remote_zeros, got))
+            r = self.law.py_step(self.law.constants, self.law.state,
+                                 Local(local.t, local.q, local.dq, local.f, local.contact),
+                                 tuple(remote) if got else self.remote_zeros, got)
+            tau, sat = half_outputs(r)
             tau, self.saturated = float(tau), 1.0 if sat else 0.0
+            self.u_P, self.u_F, self.d_P_hat, self.d_F_hat = half_state(r)
         except Exception as exc:
             raise ControllerError(local.t, f"controller {self.name!r}: {self.side} step() of {self.law.file}"
                                            f" raised {type(exc).__name__}: {exc}") from exc
