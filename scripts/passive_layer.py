@@ -63,7 +63,10 @@ def measure(label: str, controller: str, over: dict) -> dict:
             "e_F_rms_lifted": m.get("e_F_rms_lifted"), "E_2port_min_J": float(E.min()), "E_step_max_J": step,
             "acted_m": acted["m"], "acted_s": acted["s"], "saturated_fraction": m.get("saturated_fraction"),
             # the dissipation each site's motor applied (booked by the layer) [J, master scale]
-            "E_pc_J": [float(r[f"E_pc_{x}"][-1]) for x in "ms"] if "E_pc_m" in r.signals else None}
+            "E_pc_J": [float(r[f"E_pc_{x}"][-1]) for x in "ms"] if "E_pc_m" in r.signals else None,
+            # the layer's observers at the end: each port's input and output energy [J, master scale]
+            "ports_J": [float(r[k][-1]) for k in ("E_in_m", "E_out_m", "E_in_s", "E_out_s")]
+            if "E_in_m" in r.signals else None}
 
 
 def goal(row: dict) -> str:
@@ -94,6 +97,10 @@ def table(rows: list[dict]) -> str:
         out.append(f"| {r['label']} | {r['lifts']} | {fmt(r['s_e_max_m'])} | {fmt(r['e_P_tip_rms_lifted'], 1e3)} |"
                    f" {fmt(r['e_F_rms_lifted'])} | {fmt(r['E_2port_min_J'])} | {fmt(r['E_step_max_J'])} | {acted} | {pc} |"
                    f" {fmt(r['saturated_fraction'], 100, 2)} % | {goal(r)} |")
+    out += ["", "The layer's observers at the end of each run [J, master scale]:", "",
+            "| run | hand in (E_in_m) | to the hand (E_out_m) | from the body (E_in_s) | to the body (E_out_s) |",
+            "|---|---|---|---|---|"]
+    out += [f"| {r['label']} | " + " | ".join(f"{v:.3g}" for v in r["ports_J"]) + " |" for r in rows if r["ports_J"]]
     return "\n".join(out)
 
 

@@ -131,3 +131,74 @@ def test_a_run_that_generates_energy_is_held_within_one_step_s_energy_by_a_deadb
     assert E0.min() < -100 * step0
     E, step = two_port(simulate(sc.replace({"passivity.a_max": 1.0}), "endob-passive"))
     assert E.min() >= -step
+
+
+def test_each_packet_carries_the_torque_its_site_applied_with_the_damping():
+    """The causal split's other site corrects its observers by the torque this site really applied: the law's plus
+    the layer's damping, sent at the next step (a site sends before it computes) and received a one-way delay later."""
+    sc = preset("lift-100ms").replace({**LIFT, "passivity.a_max": 1.0})
+    r = simulate(sc, "endob-passive")
+    D = 50  # 5 ms at 0.1 ms
+    acted = np.flatnonzero(r["damping_m"][: -D - 1] > 0)
+    assert acted.size > 10
+    assert np.array_equal(r["tau_m_rx"][acted + D + 1], r["tau_m"][acted])
+    assert np.array_equal(r["tau_s_rx"][D + 1:], r["tau_s"][: -D - 1])
+
+
+def test_the_layer_s_observers_agree_with_the_energies_at_the_physical_ports():
+    """What the observers book at each port is the hand's and the scaled body's energy of the logged tips (to the
+    one-sample shift between a velocity read at the sample and the tip's forward difference)."""
+    r = simulate(preset("lift-100ms").replace({"sim.duration": 1.0}), "endob-passive")
+    tp = r.scenario.teleop
+    hand = np.concatenate(([0.0], np.cumsum(-r["f_h"][:-1] * np.diff(r["s_m_tip"]))))
+    body = np.concatenate(([0.0], np.cumsum(-tp.alpha * tp.beta * r["f_e"][:-1] * np.diff(r["s_s_tip"]))))
+    for seen, true in ((r["E_in_m"] - r["E_out_m"], hand), (r["E_in_s"] - r["E_out_s"], body)):
+        assert np.abs(true).max() > 0.01
+        assert np.abs(seen - true).max() < 0.02 * np.abs(true).max()
+
+
+def test_the_deferred_observer_update_is_fed_the_torque_this_site_applied(monkeypatch):
+    """The observers see only torques really applied: at the next step this site's own row is corrected by the
+    layer's damping (applied less computed), the other's by its torque as received."""
+    from teleop_mj.control import endob_passive as ep
+    from teleop_mj.control import tsm_blocks as tb
+    from teleop_mj.control.form import Local
+
+    h = ep.half(preset("lift-100ms"), "master", l_m=0.5, l_s=0.5, dt=T)
+    c, x = h.constants, h.state.copy()
+    local = Local(0.0, 0.01, -0.05, -30.0, True)  # moving down under the hand's push: the port gives energy out
+    remote = (0.0, 0.0, 0.0, 0.0, 7.0, 0.0)  # nothing received from the body's port: a deficit
+    ep.send(c, x, local)
+    tau = ep.step(c, x, local, remote, True)[0]
+    law_tau_m, law_tau_s = x[tb.X_TAU_M], x[tb.X_TAU_S]
+    assert x[ep.AT + ep.layer.State._fields.index("damping")] > 0.0 and tau != law_tau_m
+    seen = []
+    monkeypatch.setattr(tb, "law_observe", lambda c, x, dtau_m, dtau_s: seen.append((dtau_m, dtau_s)))
+    ep.send(c, x, local)
+    ep.step(c, x, local, remote, True)
+    assert seen == [(tau - law_tau_m, 7.0 - law_tau_s)]
+
+
+def test_a_carried_deficit_waits_while_the_port_takes_energy_in():
+    """W grows only by the other port's input: while the port takes energy in (p > 0) the deficit is carried and the
+    damper is off (damping the hand's push would not restore W); it acts again when the port gives energy out."""
+    master = [(0.0, -0.01, -30.0)] * 10 + [(0.0, 0.01, -30.0)] * 10 + [(0.0, -0.01, -30.0)] * 5
+    out = exchange(master, [(0.0, 0.0, 0.0)] * len(master), D=5)
+    W = [sm.W for sm, _, _, _ in out]
+    assert all(w < 0.0 for w in W)
+    assert [sm.damping > 0.0 for sm, _, _, _ in out] == [True] * 10 + [False] * 10 + [True] * 5
+    assert W[10:20] == [W[10]] * 10  # carried unchanged while it takes energy in
+
+
+def test_the_built_ports_take_the_scenario_s_scales_geometry_and_cap():
+    from teleop_mj.control import endob_passive as ep
+
+    sc = preset("lift-100ms")
+    tp, n = sc.teleop, sc.nominal
+    pm, ps = (ep.half(sc, side, l_m=0.5, l_s=0.5, dt=T).constants.port for side in ("master", "slave"))
+    assert (pm.scale, ps.scale) == (1.0, tp.alpha * tp.beta)
+    assert pm.sine == ps.sine == (0.0 if sc.plant.kinematics == "ideal" else 1.0) == 1.0  # the lever's arc
+    assert (pm.b_max, ps.b_max) == (sc.passivity.a_max * n.a_mn / T, sc.passivity.a_max * n.a_sn / T)
+    ideal = ep.half(sc.replace({"plant.kinematics": "ideal", "passivity.a_max": 0.0}), "master", l_m=0.5, l_s=0.5,
+                    dt=T).constants.port
+    assert ideal.sine == 0.0 and ideal.b_max == math.inf
