@@ -99,7 +99,8 @@ for _name, (_, _doc) in SPLITS.items():
 for _name, _doc in ARCHITECTURES.items():
     register(_name, _doc, architecture(_name))
 register("endob-passive", "endob-applied in a passivity layer at the physical ports (hand, body): each site's"
-         " observer sends its input energy, its controller damps its lever by the deficit", "teleop_mj.control.endob_passive:build")
+         " observer sends its input energy, its motor damps its lever by the deficit (docs/passivity_layer.md)",
+         "teleop_mj.control.endob_passive:build")
 
 
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
