@@ -95,8 +95,8 @@ def table(rows: list[dict]) -> str:
         acted = "-" if r["acted_m"] is None else f"{r['acted_m']:.1%}, {r['acted_s']:.1%}"
         pc = "-" if r["E_pc_J"] is None else f"{r['E_pc_J'][0]:.3g}, {r['E_pc_J'][1]:.3g}"
         out.append(f"| {r['label']} | {r['lifts']} | {fmt(r['s_e_max_m'])} | {fmt(r['e_P_tip_rms_lifted'], 1e3)} |"
-                   f" {fmt(r['e_F_rms_lifted'])} | {fmt(r['E_2port_min_J'])} | {fmt(r['E_step_max_J'])} | {acted} | {pc} |"
-                   f" {fmt(r['saturated_fraction'], 100, 2)} % | {goal(r)} |")
+                   f" {fmt(r['e_F_rms_lifted'])} | {fmt(r['E_2port_min_J'])} | {fmt(r['E_step_max_J'])} | {acted} |"
+                   f" {pc} | {fmt(r['saturated_fraction'], 100, 2)} % | {goal(r)} |")
     out += ["", "The layer's observers at the end of each run [J, master scale]:", "",
             "| run | hand in (E_in_m) | to the hand (E_out_m) | from the body (E_in_s) | to the body (E_out_s) |",
             "|---|---|---|---|---|"]
