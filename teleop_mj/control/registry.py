@@ -100,6 +100,9 @@ for _name, _doc in ARCHITECTURES.items():
     register(_name, _doc, architecture(_name))
 register("endob-delay", "endob split into a slave position servo on the master's tip as received and a master force"
          " servo on the slave's force as received (docs/endob_delay.md)", "teleop_mj.control.endob_delay:build")
+register("endob-passive", "endob-applied in a passivity layer at the physical ports (hand, body): each site's"
+         " observer sends its input energy, its motor damps its lever by the deficit (docs/passivity_layer.md)",
+         "teleop_mj.control.endob_passive:build")
 
 
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
