@@ -41,7 +41,7 @@ def wanted(quiet: bool) -> bool:
 # running after NOTICE_AFTER is a compile.
 NOTICE_AFTER = 2.0  # s
 # the compiled engine's cold compile when nothing was recorded yet: CPU s beyond a warm run, README "The first run"
-FIRST_COMPILE_S = 40.0
+FIRST_COMPILE_S = 20.0
 RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
 _notices = {"on": True}
 
