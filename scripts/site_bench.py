@@ -33,17 +33,8 @@ CONFIGS = {"endob-applied": ("endob-applied", []), "pp+tdpa": ("pp", ["--set", "
            "pp": ("pp", [])}
 
 
-def free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
 def session(name: str, folder: Path, *, duration: float, control_dt: float, realtime: bool = False) -> dict:
+    from teleop_mj.live.peer import free_ports
     from teleop_mj.live.replay import compare, replay
 
     controller, extra = CONFIGS[name]

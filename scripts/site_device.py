@@ -36,7 +36,7 @@ MASTER = 0
 HEADER = struct.Struct("<4sBBBBIIqdddd")  # 56 bytes, docs/sites.md
 
 
-def boot_id() -> str:
+def boot_id() -> str:  # teleop_mj.live.peer.boot_id's twin: a device's bridge needs only the standard library
     try:
         with open("/proc/sys/kernel/random/boot_id", encoding="ascii") as f:
             return f.read().strip()

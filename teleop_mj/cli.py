@@ -168,13 +168,7 @@ def resolve_artifacts(args) -> Artifacts:
 
 
 def resolve_scenario(args) -> scenario_mod.Scenario:
-    sc = scenario_mod.load(args.scenario).replace(scenario_mod.parse_set(args.set), from_text=True)
-    overrides = {}
-    if args.duration is not None:
-        overrides["sim.duration"] = args.duration
-    if args.dt is not None:
-        overrides["sim.dt"] = args.dt
-    return sc.replace(overrides)
+    return scenario_mod.resolve(args.scenario, args.set, duration=args.duration, dt=args.dt)
 
 
 def _default_out(scenario_name: str, what: str) -> Path:

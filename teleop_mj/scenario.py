@@ -199,6 +199,17 @@ def parse_set(items: list[str]) -> dict[str, str]:
     return out
 
 
+def resolve(spec: str, sets: list[str], *, duration: float | None = None, dt: float | None = None) -> Scenario:
+    """The scenario a command line names: ``spec`` (``load``), then ``--set`` items, then --duration / --dt."""
+    sc = load(spec).replace(parse_set(sets), from_text=True)
+    over = {}
+    if duration is not None:
+        over["sim.duration"] = duration
+    if dt is not None:
+        over["sim.dt"] = dt
+    return sc.replace(over)
+
+
 def load(spec: str) -> Scenario:
     """A preset name, or a path to a UTF-8 .toml file that starts from a preset and overrides keys.
 

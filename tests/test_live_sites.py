@@ -24,7 +24,7 @@ import pytest
 
 from teleop_mj.laws import channel as law
 from teleop_mj.live import datagram as D
-from teleop_mj.live.peer import Arrival, Endpoint, Inbox, now
+from teleop_mj.live.peer import Arrival, Endpoint, Inbox, free_ports, now
 from teleop_mj.live.replay import compare, replay
 from teleop_mj.network.channel import Link
 
@@ -159,15 +159,6 @@ def test_a_packet_from_a_peer_running_ahead_waits_for_the_step_it_was_sent_at():
 # ----------------------------------------------------------------------------------------- sessions
 
 
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
 
 def _env() -> dict:
     env = dict(os.environ)
@@ -201,7 +192,7 @@ def _summary(folder: Path) -> dict:
 
 @pytest.mark.parametrize("controller, extra", [("endob-applied", []), ("pp", ["--set", "passivity.tdpa=true"])])
 def test_a_session_of_two_site_processes_and_its_offline_replay_agree_bit_for_bit(tmp_path, controller, extra):
-    pm, ps = _free_ports(2)
+    pm, ps = free_ports(2)
     args = ["--controller", controller, "--duration", SESSION_S, *FAST, *extra]
     slave = _site("slave", ps, pm, tmp_path / "slave", *args)
     master = _site("master", pm, ps, tmp_path / "master", *args)
@@ -238,7 +229,7 @@ def test_a_session_of_two_site_processes_and_its_offline_replay_agree_bit_for_bi
 
 
 def test_the_scripted_device_drives_the_slave_site_and_the_body_lifts(tmp_path):
-    pm, ps = _free_ports(2)
+    pm, ps = free_ports(2)
     slave = _site("slave", ps, pm, tmp_path / "slave", "--controller", "pp", "--duration", "1.5", *FAST)
     device = subprocess.Popen([sys.executable, str(DEVICE), "--bind", f"127.0.0.1:{pm}", "--peer", f"127.0.0.1:{ps}",
                                "--duration", "1.5", "--control-dt", "0.001", "--wait", "120"],
@@ -268,7 +259,7 @@ def _read_until(proc: subprocess.Popen, text: str, timeout: float = 120.0) -> st
 
 
 def test_ctrl_c_at_one_site_ends_both_cleanly(tmp_path):
-    pm, ps = _free_ports(2)
+    pm, ps = free_ports(2)
     args = ["--controller", "endob-applied", "--duration", "600", *FAST]
     slave = _site("slave", ps, pm, tmp_path / "slave", *args)
     master = _site("master", pm, ps, tmp_path / "master", *args)
@@ -295,7 +286,7 @@ def test_ctrl_c_at_one_site_ends_both_cleanly(tmp_path):
     (["--controller", "pp", "--set", "coupling.K_s=30000"], "scenario's parameters differ"),
 ])
 def test_sites_that_differ_refuse_each_other(tmp_path, master_args, says):
-    pm, ps = _free_ports(2)
+    pm, ps = free_ports(2)
     slave = _site("slave", ps, pm, tmp_path / "slave", "--controller", "pp", *FAST)
     master = _site("master", pm, ps, tmp_path / "master", *master_args, *FAST)
     (rm, _, em), (rs, _, es) = _finish(master, slave)
@@ -366,7 +357,7 @@ def test_both_sites_stream_to_one_live_viewer(tmp_path, viewer):
     from teleop_mj.outputs.recording import read_scalars
 
     url, saved = viewer
-    pm, ps = _free_ports(2)
+    pm, ps = free_ports(2)
     args = ["--controller", "pp", "--duration", SESSION_S, *FAST, "--connect", url]
     slave = _site("slave", ps, pm, tmp_path / "slave", *args)
     master = _site("master", pm, ps, tmp_path / "master", *args)

@@ -64,13 +64,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def resolve(args) -> scenario_mod.Scenario:
-    sc = scenario_mod.load(args.scenario).replace(scenario_mod.parse_set(args.set), from_text=True)
-    over = {}
-    if args.duration is not None:
-        over["sim.duration"] = args.duration
-    if args.dt is not None:
-        over["sim.dt"] = args.dt
-    sc = sc.replace(over)
+    sc = scenario_mod.resolve(args.scenario, args.set, duration=args.duration, dt=args.dt)
     if sc.sim.engine == "compiled":
         raise ValueError("sim.engine = compiled: a live site runs the Python loop (it talks to the network every"
                          " control step); leave sim.engine at auto or python")

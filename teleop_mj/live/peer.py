@@ -42,6 +42,17 @@ class HandshakeError(ValueError):
     """The peer did not answer, or answered with a session this site cannot run (bad input: exit 2)."""
 
 
+def free_ports(n: int) -> list[int]:
+    """n UDP ports free on 127.0.0.1 just now (for tests and benchmarks that start two sites)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
 def boot_id() -> str:
     """This host's boot id: two sites that give the same one read the same monotonic clock."""
     try:
