@@ -124,9 +124,11 @@ def lifts(t: np.ndarray, s_e: np.ndarray) -> list[tuple[float, float | None]]:
 
 
 def turns(result) -> np.ndarray:
-    """Times [s] at which the operator's desired path turns back down (t_turn, 3 t_turn, ...)."""
+    """Times [s] at which the operator's desired path turns: back down at t_turn, 3 t_turn, ..., and back up
+    where the next cycle starts (2 t_turn, 4 t_turn, ...: the slope flips from -A to A, a start transient)."""
     op = result.scenario.operator
-    return op.t_turn * (1 + 2 * np.arange(op.cycles))
+    down = op.t_turn * (1 + 2 * np.arange(op.cycles))
+    return np.sort(np.concatenate([down, 2 * op.t_turn * np.arange(1, op.cycles)]))
 
 
 def _away_from_turns(t: np.ndarray, turns: np.ndarray) -> np.ndarray:

@@ -43,7 +43,7 @@ NOTICE_AFTER = 2.0  # s
 # the compiled engine's cold compile when nothing was recorded yet: CPU s beyond a warm run, README "The first run"
 FIRST_COMPILE_S = 20.0
 RECORD = "teleop_mj-jit.json"  # beside the caches: per compiled thing, the key and seconds of its last compile
-_notices = {"on": True}
+_notices = {"on": True, "said": False}  # said: a notice was written in this process (the CLI says so once)
 
 
 def set_notices(on: bool) -> None:
@@ -86,8 +86,8 @@ def notice(what: str, key: str, cache: Path, record: dict) -> str:
         how = f"about {took:.0f} s (the last compile here took {took:.0f} s)"
     else:
         how = f"about {FIRST_COMPILE_S:.0f} s on an idle core (measured for the README)"
-    return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once; later runs load it from the cache"
-            f" (~0.4 s) (Ctrl-C stops it)")
+    return (f"teleop-mj: numba is compiling {what}, {why}: {how}, once (with anything else this run compiles);"
+            f" later runs load it from the cache (~0.4 s) (Ctrl-C stops it)")
 
 
 def _numba(category) -> bool:
@@ -115,9 +115,10 @@ def compiling(what: str, *, key: str, cache: Path):
     said = threading.Event()
 
     def say() -> None:
-        if _notices["on"]:
+        if _notices["on"] and not _notices["said"]:  # once a process: a run that compiles a block and the loop
             sys.stderr.write(notice(what, key, cache, _record(cache.parent / RECORD)) + "\n")
             sys.stderr.flush()
+            _notices["said"] = True
         said.set()
 
     stopping: dict = {}  # the signal that asked to stop, once one did

@@ -20,7 +20,7 @@ import pytest
 from teleop_mj import progress
 
 ROOT = Path(__file__).resolve().parents[1]
-NOTICE = "numba is compiling the compiled engine"
+NOTICE = "numba is compiling"  # the run's first compile (a controller block, or the engine's loop): said once
 
 
 def _start(cache: Path, out: Path) -> subprocess.Popen:
@@ -60,7 +60,7 @@ def test_a_signal_during_the_first_compile_stops_it_and_leaves_nothing(cold, sig
     rest, err = proc.communicate(timeout=120)
     stderr = "".join(seen) + err
     assert proc.returncode == code, stderr
-    assert f"interrupted by {sig.name} while numba compiled the compiled engine" in stderr
+    assert f"interrupted by {sig.name} while numba compiled " in stderr
     assert "Traceback" not in stderr
     assert sorted(p.name for p in work.iterdir() if sig.name in p.name) == []  # no folder, no staging, no lock
 

@@ -74,7 +74,7 @@ def check(name: str, scenario, *, seed: int = 0) -> None:
         from teleop_mj.engine.compiled import compiled_form
 
         for part in compiled_form(made):  # numba compiles each block now: what it cannot compile is refused here
-            plugin_kernels.compile(part)
+            plugin_kernels.compile(part, ahead=True)
     _CHECKED[(name, seed)] = (scenario, made)
 
 

@@ -302,24 +302,32 @@ def _n_log(half) -> int:
 
 
 _COMPILED: dict = {}
+_FIRST: dict = {}  # key -> the compile's info, until a run has reported it
 
 
-def compile(plugin):
+def compile(plugin, *, ahead: bool = False):
     """(the C function of a CompiledLaw or a CompiledHalf, {"plugin_jit": "compiled" | "cached" | "loaded",
     "plugin_key": key, "plugin_compile_s": seconds to compile or load it}), memoised in the process; ValueError
-    (one line naming the plugin's file and what to fix) when numba cannot compile it."""
+    (one line naming the plugin's file and what to fix) when numba cannot compile it. ``ahead``: compiled
+    before its run (engine.check), whose first call here then reports this compile instead of a load."""
     from teleop_mj.progress import compiling
 
     t0 = time.perf_counter()
     k = key(plugin)
-    if k in _COMPILED:
-        return _COMPILED[k], {"plugin_jit": "loaded", "plugin_key": k, "plugin_compile_s": 0.0}
+    if k in _COMPILED:  # compiled earlier in this process: its first run reports that compile (a CLI's check
+        # or warm compiles before the run), later ones a load
+        first = _FIRST.get(k) if ahead else _FIRST.pop(k, None)
+        return _COMPILED[k], first or {"plugin_jit": "loaded", "plugin_key": k, "plugin_compile_s": 0.0}
     law = plugin.law if plugin.BLOCK == "half" else plugin
     what = "a controller block" if law.file.startswith(str(Path(__file__).parents[1])) else "the compiled plugin"
-    with compiling(f"{what} ({Path(law.file).name})", key=k, cache=jitcache.cache_dir()):
+    name = f"{getattr(plugin, 'name', '')}, {plugin.side}" if plugin.BLOCK == "half" else getattr(plugin, "name", "")
+    with compiling(f"{what} {name} ({Path(law.file).name})", key=k, cache=jitcache.cache_dir()):
         cf = _compile(plugin, k)
-    return cf, {"plugin_jit": "cached" if cf.cache_hits else "compiled", "plugin_key": k,
-                "plugin_compile_s": time.perf_counter() - t0}
+    info = {"plugin_jit": "cached" if cf.cache_hits else "compiled", "plugin_key": k,
+            "plugin_compile_s": time.perf_counter() - t0}
+    if ahead:  # compiled before its run (engine.check): that run reports it
+        _FIRST[k] = info
+    return cf, info
 
 
 def _compile(plugin, k: str):

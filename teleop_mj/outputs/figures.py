@@ -301,7 +301,7 @@ def network_figure(results: dict) -> Figure | None:
     first = next(iter(nets.values()))
     ch = first.scenario.channel
     fig.suptitle(f"Network  -  delay {ch.delay:g} s / {ch.back:g} s, jitter {ch.jitter:g} s, loss {ch.loss:g},"
-                 f" TDPA {'on' if first.scenario.passivity.tdpa else 'off'}  -  {' vs '.join(nets)}")
+                 f" passivity.tdpa = {'true' if first.scenario.passivity.tdpa else 'false'}  -  {' vs '.join(nets)}")
     return fig
 
 
