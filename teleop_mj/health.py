@@ -22,6 +22,8 @@ why (levels measured on the default 10 s lift run, dt = 1e-4 s, every method):
   default run's levels are 2.2e-4 m / 1.7e-3 N (endob), 2.3e-4 m / 1.3e-2 N (ndob), 6.4e-4 m /
   7.8e-2 N (baseline, the worst): the thresholds are 15x and 13x above the worst method. Runs shorter
   than 1 s have no steady window and are not checked.
+* **A passivity layer's promise** (`endob-passive`): min E_net of its ports below minus one period's port
+  energy.
 * **TDPA's guarantee** (passivity.tdpa on): a cap of its controllers bound, or min E_net fell below minus
   one period's port energy E_step_max_J; and the carried remainder: the deficit the controllers asked of
   saturated motors and carried (tdpa_carried_max_m_J, _s_J) grew past E_step_max_J.
@@ -101,6 +103,16 @@ def passivity_warnings(result, metrics: dict) -> list[str]:
     the admittance ones), or min E_net fell below minus one control period's port energy (E_step_max_J);
     and, apart, the carried remainder grew: the deficit the motors' clip left in W (tdpa_carried_max_*_J,
     teleop_mj.laws.passivity.book) past E_step_max_J."""
+    from teleop_mj.control.registry import PASSIVE
+
+    if result.controller in PASSIVE and not result.scenario.passivity.tdpa:  # a passivity layer of its own
+        e_min, e_step = metrics.get("E_net_min_J"), metrics.get("E_step_max_J", 0.0)
+        if e_min is not None and e_min < -e_step:
+            return [f"passivity was not kept: {result.controller}'s layer let its ports' balance fall to E_net ="
+                    f" {e_min:.3g} J (one period's port energy: {e_step:.3g} J; min E_2port ="
+                    f" {metrics.get('E_2port_min_J', float('nan')):.3g} J): its damping is capped"
+                    f" (passivity.a_max, docs/passivity_layer.md)"]
+        return []
     if not result.scenario.passivity.tdpa or metrics.get("tdpa_capped_fraction_m") is None:
         return []
     fm, fs = metrics["tdpa_capped_fraction_m"], metrics["tdpa_capped_fraction_s"]

@@ -105,6 +105,10 @@ register("endob-passive", "endob-applied in a passivity layer at the physical po
          "teleop_mj.control.endob_passive:build")
 
 
+# built-ins whose design promises passivity at their ports without TDPA (their health warns where it did not hold)
+PASSIVE = frozenset({"endob-passive"})
+
+
 def build(name: str, scenario, *, l_m: float, l_s: float, dt: float, seed: int = 0):
     """The controller ``name`` for this scenario: dt is the control period [s], seed the run's seed.
 
