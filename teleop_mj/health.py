@@ -105,7 +105,7 @@ def passivity_warnings(result, metrics: dict) -> list[str]:
     teleop_mj.laws.passivity.book) past E_step_max_J."""
     from teleop_mj.control.registry import PASSIVE
 
-    if result.controller in PASSIVE and not result.scenario.passivity.tdpa:  # a passivity layer of its own
+    if getattr(result, "controller", None) in PASSIVE and not result.scenario.passivity.tdpa:  # a layer of its own
         e_min, e_step = metrics.get("E_net_min_J"), metrics.get("E_step_max_J", 0.0)
         if e_min is not None and e_min < -e_step:
             return [f"passivity was not kept: {result.controller}'s layer let its ports' balance fall to E_net ="
