@@ -158,3 +158,20 @@ def test_health_is_checked_afresh_for_a_changed_result(default_lift):
     stopped = r.replace(status="interrupted", message="interrupted by SIGINT at t = 5 s")
     assert stopped.health[0].startswith("the run interrupted (interrupted by SIGINT")
     assert r.health == []
+
+
+def test_a_passivity_layer_that_let_its_balance_fall_is_warned():
+    """endob-passive promises passivity at its ports without TDPA: E_net below minus one period's port energy is
+    named; within it, or for a controller that promises nothing, no word."""
+    from teleop_mj import health
+
+    class R:
+        controller = "endob-passive"
+        scenario = type("S", (), {"passivity": type("P", (), {"tdpa": False})()})()
+
+    m = {"E_net_min_J": -0.3, "E_step_max_J": 1e-3, "E_2port_min_J": -0.29}
+    (w,) = health.passivity_warnings(R(), m)
+    assert "passivity was not kept" in w and "-0.3 J" in w and "0.001 J" in w
+    assert health.passivity_warnings(R(), {**m, "E_net_min_J": -5e-4}) == []
+    R.controller = "endob-applied"
+    assert health.passivity_warnings(R(), m) == []
