@@ -144,12 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
                      " their ports and the wires between them) on --scenario with --set")
     ctl.add_argument("--scenario", default="lift", metavar="NAME|FILE", help="the scenario of --diagram (default lift)")
     ctl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    from teleop_mj import arm_run
     from teleop_mj.analysis import command as transparency_command
     from teleop_mj.analysis import margin as margin_command
     from teleop_mj.analysis import tradeoff as tradeoff_command
     from teleop_mj.live import command as site_command
     from teleop_mj.sweep import command as sweep_command
 
+    arm_run.add_parser(sub)
     transparency_command.add_parser(sub)
     margin_command.add_parser(sub)
     tradeoff_command.add_parser(sub)
@@ -337,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
             print(registry.describe(engine.form, tuple(args.specs)))
             return EXIT_OK
         _import_mujoco()
+        from teleop_mj import arm_run
         from teleop_mj.analysis import command as transparency_command
         from teleop_mj.analysis import margin as margin_command
         from teleop_mj.analysis import tradeoff as tradeoff_command
@@ -345,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
 
         commands = {"run": cmd_run, "compare": cmd_compare, "transparency": transparency_command.run,
                     "sweep": sweep_command.run, "margin": margin_command.run, "tradeoff": tradeoff_command.run,
-                    "site": site_command.run}
+                    "site": site_command.run, "arm": arm_run.command}
         code = commands[args.command](args, argv)
         if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
             return EXIT_INTERRUPTED.get(stop_requested(), 130)
