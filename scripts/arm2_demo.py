@@ -30,8 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from teleop_mj import params  # noqa: E402
-from teleop_mj.control.observer import binomial_gains  # noqa: E402
+from teleop_mj import arm_run, params  # noqa: E402
 from teleop_mj.laws import task_space as ts  # noqa: E402
 from teleop_mj.laws.operator import Hand, Path as OpPath  # noqa: E402
 from teleop_mj.physics import arm  # noqa: E402
@@ -40,29 +39,13 @@ LIFTED = 1e-3  # the lifted window: s_e above 1 mm (the floor contact is soft; d
 
 
 def gains(method: str, ob: params.Observer):
-    if method == "endob":
-        return binomial_gains(ob.r, ob.o_P), binomial_gains(ob.r, ob.o_F)
-    if method == "ndob":
-        return [ob.o_P], [ob.o_F]
-    if method == "baseline":
-        return [], []
-    raise SystemExit(f"arm2_demo: unknown method {method!r}: choose endob, ndob or baseline")
+    """(L_P, L_F) of endob, ndob, baseline: the ones `teleop-mj arm run` uses."""
+    if method not in arm_run.CONTROLLERS:
+        raise SystemExit(f"arm2_demo: unknown method {method!r}: choose endob, ndob or baseline")
+    return arm_run.gains(method, ob)
 
 
-def perturbation(pair: arm.Pair, da_m: float, da_s: float):
-    """perturb(t, model): the links' masses and inertias times (1 + da cos(pi t)), as the lever's a(t)."""
-    base = {}
-    for side, da in ((pair.master, da_m), (pair.slave, da_s)):
-        for j in side.joints:
-            b = int(pair.model.jnt_bodyid[j])
-            base[b] = (float(pair.model.body_mass[b]), pair.model.body_inertia[b].copy(), da)
-
-    def perturb(t, model):
-        c = math.cos(math.pi * t)
-        for b, (mass, inertia, da) in base.items():
-            model.body_mass[b] = mass * (1.0 + da * c)
-            model.body_inertia[b] = inertia * (1.0 + da * c)
-    return perturb
+perturbation = arm_run.perturbation  # Sect. 4.1's mass perturbation carried over, as `teleop-mj arm run`
 
 
 def rms_norm(v):

@@ -15,7 +15,8 @@ summary.json last):
     video.mp4        both arms from the model's `rig` camera, or from a camera that frames them
 
 What the lever's runs have and this does not (yet): the two engines (bit for bit), compare, sweep, margin,
-transparency, the Gymnasium env, a stop that saves a partial run.
+transparency, the Gymnasium env, a stop that saves a partial run (Ctrl-C or SIGTERM ends a run with nothing saved:
+the staging folder is removed).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import params
+from teleop_mj.errors import check_stop
 from teleop_mj.control.observer import binomial_gains
 from teleop_mj.laws import task_space as ts
 from teleop_mj.laws.operator import Hand, Path as OpPath
@@ -116,6 +118,7 @@ def perturbation(pair: arm.Pair, da_m: float, da_s: float):
             base[b] = (float(pair.model.body_mass[b]), pair.model.body_inertia[b].copy(), da)
 
     def perturb(t, model):
+        check_stop()  # called every step by simulate: a SIGTERM (request_stop) ends the run here
         c = math.cos(math.pi * t)
         for b, (mass, inertia, da) in base.items():
             model.body_mass[b] = mass * (1.0 + da * c)

@@ -184,6 +184,36 @@ def test_a_tiny_video_frames_both_arms(tmp_path):
     assert v["camera"] == "free (frames both arms)" and v["frames"] == 3  # t = 0, 0.04, 0.08 at 25 fps
     frames = [f for f in imageio.get_reader(out / "video.mp4")]
     assert len(frames) == 3 and frames[0].shape == (240, 320, 3)
-    # the master's chain (orange) is in the picture: the camera frames the arms
+    # the master's chain (drawn blue: the docs' pair has no geoms on its arms) is in the picture
     f = frames[0].astype(int)
-    assert np.sum((f[..., 0] > 150) & (f[..., 2] < 100) & (f[..., 0] - f[..., 2] > 80)) > 20
+    assert np.sum((f[..., 2] > 150) & (f[..., 0] < 100) & (f[..., 2] - f[..., 0] > 80)) > 20
+
+
+def test_the_folder_has_the_documented_demos_numbers(arm2_run):
+    """docs/robots.md's table comes from scripts/arm2_demo.py: the command runs the very same loop."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("arm2_demo", ROOT / "scripts" / "arm2_demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    r = demo.run(arm.ASSETS / "arm2.xml", "endob", DURATION, 10, 0.2, 0.04, 0.2)
+    w = arm2_run[2]["metrics"]["windows"]["contact"]
+    assert r["contact_rms_e_F_N"] == w["rms_e_F"] and r["contact_rms_e_P_m"] == w["rms_e_P"]
+    assert r["saturated_fraction"] == arm2_run[2]["metrics"]["saturated_fraction"]
+
+
+def test_a_sigterm_ends_the_run_and_leaves_nothing(tmp_path, capsys):
+    import signal
+    import threading
+
+    from teleop_mj.errors import request_stop
+
+    out = tmp_path / "stopped"
+    timer = threading.Timer(2.0, request_stop, args=(signal.SIGTERM,))  # what the CLI's SIGTERM handler does
+    timer.start()
+    try:
+        code = main(["arm", "run", "--model", "arm2", "--duration", "20", "--out", str(out), "--no-video", "--quiet"])
+    finally:
+        timer.cancel()
+    assert code == 143 and "interrupted by SIGTERM" in capsys.readouterr().err
+    assert not out.exists() and not any(p.name.startswith(".") for p in tmp_path.iterdir())

@@ -330,7 +330,7 @@ def framing(pair: arm.Pair, m: mujoco.MjModel, qpos: np.ndarray) -> mujoco.MjvCa
     return cam
 
 
-CHAIN_RGBA = {"master": (0.95, 0.55, 0.15, 1.0), "slave": (0.2, 0.5, 0.95, 1.0)}
+CHAIN_RGBA = {"master": (0.15, 0.42, 0.85, 1.0), "slave": (0.95, 0.5, 0.1, 1.0)}  # the shipped pairs' colours
 CHAIN_WIDTH = 0.012  # m: the drawn chain's radius
 
 
