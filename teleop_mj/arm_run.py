@@ -38,6 +38,7 @@ from teleop_mj.laws.operator import Hand, Path as OpPath
 from teleop_mj.outputs.folders import Staging, check_out, write_json
 from teleop_mj.outputs.summary import versions
 from teleop_mj.physics import arm
+from teleop_mj.usage import BadInput, Parser
 
 LIFTED = 1e-3  # the lifted window: s_e above 1 mm (as the lever's metrics.windows and scripts/arm2_demo.py)
 SETTLED = 0.1  # the free and contact windows start after the first 0.1 s (the observers' transient)
@@ -277,10 +278,17 @@ def run(setup: Setup, *, out: Path, force: bool = False, command: str = "teleop_
 
 
 # ------------------------------------------------------------------ the command line
+class SubParser(Parser):
+    """The shared one-line parser, its hint naming the whole command (`teleop-mj arm run --help`)."""
+
+    def error(self, message: str):
+        raise BadInput(f"{message} (see `{self.prog} --help`)")
+
+
 def add_parser(sub) -> None:
     """`teleop-mj arm run ...` on the CLI's subparsers."""
     a = sub.add_parser("arm", help="a master/slave pair of arms from MJCF (docs/robots.md)")
-    asub = a.add_subparsers(dest="arm_command", required=True, parser_class=type(a))
+    asub = a.add_subparsers(dest="arm_command", metavar="run", required=True, parser_class=SubParser)
     r = asub.add_parser("run", help="run a pair (a file named by docs/robots.md, or arm2 / touch_ur5e) into a"
                         " folder: summary.json, signals.npz, figures/, recording.rrd, video.mp4")
     r.add_argument("--model", required=True, metavar="FILE|NAME",

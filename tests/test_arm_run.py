@@ -217,3 +217,18 @@ def test_a_sigterm_ends_the_run_and_leaves_nothing(tmp_path, capsys):
         timer.cancel()
     assert code == 143 and "interrupted by SIGTERM" in capsys.readouterr().err
     assert not out.exists() and not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_the_scales_and_path_override_the_presets(tmp_path):
+    out = tmp_path / "scaled"
+    assert main(["arm", "run", "--model", "touch_ur5e", "--duration", "0.05", "--out", str(out), "--no-video",
+                 "--no-rerun", "--no-figures", "--quiet", "--beta", "0.2"]) == 0
+    p = json.loads((out / "summary.json").read_text(encoding="utf-8"))["parameters"]
+    assert (p["alpha"], p["beta"], p["hand_path_amplitude_m"]) == (0.25, 0.2, -0.02)  # touch_ur5e's but beta
+
+
+def test_a_missing_model_or_subcommand_is_one_line(capsys):
+    assert main(["arm", "run"]) == 2
+    assert "required: --model (see `teleop-mj arm run --help`)" in capsys.readouterr().err
+    assert main(["arm"]) == 2
+    assert "(see `teleop-mj arm --help`)" in capsys.readouterr().err
