@@ -269,7 +269,8 @@ def run(setup: Setup, *, out: Path, force: bool = False, command: str = "teleop_
         if video is not None:
             if say:
                 say("rendering video.mp4")
-            made["video"] = arm_artifacts.render_video(tmp / "video.mp4", pair, log, **video)
+            made["video"] = arm_artifacts.render_video(tmp / "video.mp4", pair, log, **video,
+                                                       label=f"{setup.name} / {setup.controller}")
         summary["artifacts"] = made
         if started is not None:
             summary["command_wall_s"] = time.time() - started
@@ -302,7 +303,8 @@ def add_parser(sub) -> None:
                    f" lift's {LIFT[0].beta})")
     r.add_argument("--amp", type=float, help="the hand path's amplitude on the vertical axis in m, negative: down"
                    f" (default: the preset's, else the lift's {LIFT[1].s_ref_amp})")
-    r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/arm-<model>-<controller>-<time>/)")
+    r.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default runs/arm-<model>-<controller>-<time>/)")
     r.add_argument("--force", action="store_true", help="replace a folder of earlier results")
     r.add_argument("--no-video", action="store_true", help="do not render video.mp4")
     r.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
@@ -320,8 +322,9 @@ def _checked(args) -> Setup:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration {args.duration}: must be a positive number of seconds")
     gains(args.controller)
-    pick = {k: getattr(args, k) if getattr(args, k) is not None else (getattr(preset, k) if preset else
-                                                                     getattr(Setup, k)) for k in ("alpha", "beta", "amp")}
+    # given, else the preset's, else the lift's (Setup's defaults)
+    pick = {k: getattr(args, k) if getattr(args, k) is not None else getattr(preset or Setup, k)
+            for k in ("alpha", "beta", "amp")}
     for k in ("alpha", "beta"):
         if not (math.isfinite(pick[k]) and pick[k] > 0):
             raise ValueError(f"--{k} {pick[k]}: must be > 0")

@@ -111,6 +111,7 @@ def test_the_recording_holds_per_axis_and_per_joint_signals_and_the_geometry(arm
     entities = {c.entity_path for c in RrdReader(str(out / "recording.rrd")).stream()}
     scene = {e for e in entities if e.startswith("/scene/")}
     assert len(scene) >= 10  # the links, the hand, the body, the floor
+    assert [b.kind for b in RrdReader(str(out / "recording.rrd")).blueprints()] == ["blueprint"]  # its layout
 
 
 def test_a_users_pair_runs_with_no_code(tmp_path):

@@ -200,6 +200,29 @@ def _entity(m: mujoco.MjModel, g: int) -> str:
     return f"scene/{name}" if name and name.replace("_", "").isalnum() else f"scene/geom_{g}"
 
 
+def blueprint(pair: arm.Pair):
+    """The recording's layout: the 3D scene and the events on the left; on the right tabs of time series, one
+    per signal group (e_P and e_F per axis with their norm, positions, forces, joint torques and positions, the
+    damping report)."""
+    import rerun.blueprint as rrb
+
+    def series(name, *paths):
+        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"{p}/**" for p in paths])
+
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Vertical(rrb.Spatial3DView(name="arms", origin="scene"), rrb.TextDocumentView(name="info", origin="info"),
+                     row_shares=[4, 1]),
+        rrb.Vertical(
+            series("e_P [m]", "signals/task/e_P"), series("e_F [N]", "signals/task/e_F"),
+            rrb.Tabs(series("x_m, x_s [m]", "signals/task/x_m", "signals/task/x_s"),
+                     series("f_h, f_e [N]", "signals/task/f_h", "signals/task/f_e"),
+                     series("d_P_hat, d_F_hat", "signals/task/d_P_hat", "signals/task/d_F_hat"),
+                     series("joint torques", "signals/joint/master/tau", "signals/joint/slave/tau"),
+                     series("joint positions", "signals/joint/master/q", "signals/joint/slave/q"),
+                     series("damping (DLS)", "signals/dls"), series("lift s_e [m]", "signals/body"))),
+        column_shares=[1, 1]), collapse_panels=True)
+
+
 def write_recording(path: Path, pair: arm.Pair, log: dict, *, title: str, controller: str) -> dict:
     """recording.rrd (timeline sim_time): the scene's geoms (scene/<geom>, poses at SCENE_HZ), the per-axis
     signals signals/task/<signal>/<axis> (and .../norm for e_P, e_F), the per-joint ones
@@ -209,7 +232,7 @@ def write_recording(path: Path, pair: arm.Pair, log: dict, *, title: str, contro
     from teleop_mj.outputs.recording import TIMELINE, mat_to_quat_xyzw
 
     rec = rr.RecordingStream("teleop_mj")
-    rec.save(str(path))
+    rec.save(str(path), default_blueprint=blueprint(pair))
     t = np.asarray(log["t"], dtype=float)
     times = [rr.TimeColumn(TIMELINE, duration=t)]
 
@@ -359,9 +382,10 @@ def draw_chains(scene: mujoco.MjvScene, pair: arm.Pair, d: mujoco.MjData) -> Non
 
 
 def render_video(path: Path, pair: arm.Pair, log: dict, *, camera: str | None = None, fps: float = 25.0,
-                 width: int = 640, height: int = 480) -> dict:
+                 width: int = 640, height: int = 480, label: str = "") -> dict:
     """video.mp4 (H.264): one frame every 1 / fps of simulated time, from the model's camera ``camera``, its
-    `rig` when it has one, else a free camera framing both arms (``framing``); overlay t, |e_P|, |e_F|, |f_e|; each arm's chain drawn over it (``draw_chains``).
+    `rig` when it has one, else a free camera framing both arms (``framing``); each arm's chain drawn over it
+    (``draw_chains``); an overlay of the run's label, t, |e_P|, |e_F|, |f_e|.
     No shadows, reflections or anti-aliasing (the lever's `fast` look: ~4x quicker on a CPU)."""
     import imageio.v2 as imageio
 
@@ -383,8 +407,9 @@ def render_video(path: Path, pair: arm.Pair, log: dict, *, camera: str | None = 
     cam_name = camera if camera is not None else ("rig" if "rig" in _camera_names(m) else None)
     cam = int(m.camera(cam_name).id) if cam_name else framing(pair, m, qpos)
     norm = {s: np.linalg.norm(log[s][rows], axis=1) for s in ("e_P", "e_F", "f_e")}
-    lines = [[f"t     {t[r]:8.2f} s", f"|e_P| {norm['e_P'][k]:8.2e} m", f"|e_F| {norm['e_F'][k]:8.2e} N",
-              f"|f_e| {norm['f_e'][k]:8.2f} N"] for k, r in enumerate(rows)]
+    lines = [([label] if label else []) + [f"t     {t[r]:8.2f} s", f"|e_P| {norm['e_P'][k]:8.2e} m",
+                                           f"|e_F| {norm['e_F'][k]:8.2e} N", f"|f_e| {norm['f_e'][k]:8.2f} N"]
+             for k, r in enumerate(rows)]
     box = Overlay(lines, width, height)
     d = mujoco.MjData(m)
     path = Path(path)
