@@ -233,3 +233,23 @@ def test_a_missing_model_or_subcommand_is_one_line(capsys):
     assert "required: --model (see `teleop-mj arm run --help`)" in capsys.readouterr().err
     assert main(["arm"]) == 2
     assert "(see `teleop-mj arm --help`)" in capsys.readouterr().err
+
+
+def test_a_run_that_diverges_is_saved_with_its_status_and_exit_4(tmp_path, capsys, monkeypatch):
+    real = arm_run.simulate
+
+    def diverging(setup):  # the real loop, stopped as simulate stops at a non-finite state
+        pair, log, wall = real(setup)
+        cut = {k: v[:30].copy() for k, v in log.items()}
+        cut["e_P"][-1] = np.nan
+        return pair, cut, wall
+
+    monkeypatch.setattr(arm_run, "simulate", diverging)
+    out = tmp_path / "diverged"
+    assert main(["arm", "run", "--model", "arm2", "--duration", "0.05", "--out", str(out), "--no-video",
+                 "--no-rerun", "--quiet"]) == 4
+    assert "near t = 0.029 s (of 0.05 s); partial results saved" in capsys.readouterr().err
+    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert s["status"] == "diverged" and s["simulated_s"] == pytest.approx(0.03)
+    assert s["metrics"]["windows"]["all"]["rms_e_P"] is None  # NaN is written as null
+    assert len(np.load(out / "signals.npz")["t"]) == 30
