@@ -32,13 +32,12 @@ import numpy as np
 
 from teleop_mj import params
 from teleop_mj.errors import check_stop
-from teleop_mj.control.observer import binomial_gains
-from teleop_mj.laws import task_space as ts
-from teleop_mj.laws.operator import Hand, Path as OpPath
-from teleop_mj.outputs.folders import Staging, check_out, write_json
-from teleop_mj.outputs.summary import versions
-from teleop_mj.physics import arm
 from teleop_mj.usage import BadInput, Parser
+
+# light at import (the CLI builds its parser before MuJoCo is imported, see cli._import_mujoco): MuJoCo, the
+# pair, the laws and the outputs are imported where they are used
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+DOC = "docs/robots.md"
 
 LIFTED = 1e-3  # the lifted window: s_e above 1 mm (as the lever's metrics.windows and scripts/arm2_demo.py)
 SETTLED = 0.1  # the free and contact windows start after the first 0.1 s (the observers' transient)
@@ -88,19 +87,23 @@ class Setup:
 
 def resolve_model(value: str) -> tuple[Path, str, Preset | None]:
     """(file, name, preset) of --model: a shipped name or a path. Raises ArmModelError (one line)."""
+    from teleop_mj.physics import arm
+
     if value in PRESETS:
         p = PRESETS[value]
-        return arm.ASSETS / p.file, value, p
+        return ASSETS / p.file, value, p
     path = Path(value)
     if not path.exists() and not path.suffix:
         raise arm.ArmModelError(f"--model {value}: no such file, nor a shipped pair ({', '.join(PRESETS)}):"
-                                f" give an MJCF file named by {arm.DOC} or one of the names")
+                                f" give an MJCF file named by {DOC} or one of the names")
     arm.load_pair(path)  # the loader's one-line error for a missing file or a broken convention
     return path, path.stem, None
 
 
 def gains(controller: str, ob: params.Observer = params.Observer()) -> tuple[list[float], list[float]]:
     """(L_P, L_F) of a controller: ENDOB of order r, NDOB (r = 1), or no observer (the baseline, TSM alone)."""
+    from teleop_mj.control.observer import binomial_gains
+
     if controller == "endob":
         return binomial_gains(ob.r, ob.o_P), binomial_gains(ob.r, ob.o_F)
     if controller == "ndob":
@@ -142,6 +145,10 @@ def parameters(setup: Setup) -> dict:
 
 def simulate(setup: Setup) -> tuple[arm.Pair, dict, float]:
     """(pair, signals, wall seconds) of one run in memory: what `teleop-mj arm run` writes."""
+    from teleop_mj.laws import task_space as ts
+    from teleop_mj.laws.operator import Hand, Path as OpPath
+    from teleop_mj.physics import arm
+
     pair = arm.load_pair(setup.model)
     p = parameters(setup)
     con = params.Contact()
@@ -239,10 +246,12 @@ def write_signals(path: Path, pair: arm.Pair, log: dict) -> None:
 
 def run(setup: Setup, *, out: Path, force: bool = False, command: str = "teleop_mj.arm_run",
         figures: bool = True, rerun: bool = True, video: dict | None = None, started: float | None = None,
-        say=None) -> dict:
-    """One run into ``out`` (the lever's folder rules); ``video``: the video's options, None for no video.
-    Returns summary.json's content."""
+        say=None, video_skipped: str = "") -> dict:
+    """One run into ``out`` (the lever's folder rules); ``video``: the video's options, None for no video
+    (``video_skipped``: why, when it was asked for). Returns summary.json's content."""
     from teleop_mj.outputs import arm_artifacts
+    from teleop_mj.outputs.folders import Staging, check_out, write_json
+    from teleop_mj.outputs.summary import versions
 
     check_out(out, force=force)
     with Staging(out, force=force) as tmp:
@@ -260,7 +269,7 @@ def run(setup: Setup, *, out: Path, force: bool = False, command: str = "teleop_
                    "metrics": metrics(pair, log, setup.log_every * dt), "sim_wall_s": wall,
                    "us_per_step": 1e6 * wall / max(1, steps_of(pair, setup)), "signals": SIGNALS,
                    "engine": "physics.arm.simulate (Python groundwork loop)", "versions": versions()}
-        made: dict = {}
+        made: dict = {"video": {"skipped": video_skipped}} if video_skipped else {}
         if figures:
             made["figures"] = arm_artifacts.write_figures(tmp / "figures", pair, log, setup.alpha, setup.beta)
         if rerun:
@@ -340,22 +349,26 @@ def command(args, argv) -> int:
 
     from teleop_mj.errors import VideoError
     from teleop_mj.outputs import arm_artifacts
+    from teleop_mj.outputs.folders import check_out
     from teleop_mj.usage import EXIT_DIVERGED, EXIT_OK
 
     setup = _checked(args)
     out = args.out or Path("runs") / f"arm-{setup.name}-{setup.controller}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     check_out(out, force=args.force)
-    video = None
+    video, skipped = None, ""
     if not args.no_video:
         video = {"camera": args.camera, "fps": args.fps, "width": args.width, "height": args.height}
         try:
+            if getattr(args, "gl_error", ""):  # the user's MUJOCO_GL broke `import mujoco` (the CLI dropped it)
+                raise VideoError(args.gl_error)
             arm_artifacts.check_video(setup.model, **video)
         except VideoError as exc:  # the run is worth having without its video (the lever's rule)
             print(f"teleop-mj: warning: no video: {exc}", file=sys.stderr)
-            video = None
+            video, skipped = None, str(exc)
     say = None if args.quiet else (lambda s: print(f"teleop-mj: {s}", file=sys.stderr, flush=True))
     summary = run(setup, out=out, force=args.force, command="teleop-mj " + " ".join(shlex.quote(a) for a in argv),
-                  figures=not args.no_figures, rerun=not args.no_rerun, video=video, say=say, started=time.time())
+                  figures=not args.no_figures, rerun=not args.no_rerun, video=video, say=say, started=time.time(),
+                  video_skipped=skipped)
     if not args.quiet:
         print(table(summary))
         print(f"results: {out}")

@@ -349,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         commands = {"run": cmd_run, "compare": cmd_compare, "transparency": transparency_command.run,
                     "sweep": sweep_command.run, "margin": margin_command.run, "tradeoff": tradeoff_command.run,
                     "site": site_command.run, "arm": arm_run.command}
+        args.gl_error = _gl_error  # why the user's MUJOCO_GL was dropped, or "": a command's video says it
         code = commands[args.command](args, argv)
         if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
             return EXIT_INTERRUPTED.get(stop_requested(), 130)

@@ -253,3 +253,30 @@ def test_a_run_that_diverges_is_saved_with_its_status_and_exit_4(tmp_path, capsy
     assert s["status"] == "diverged" and s["simulated_s"] == pytest.approx(0.03)
     assert s["metrics"]["windows"]["all"]["rms_e_P"] is None  # NaN is written as null
     assert len(np.load(out / "signals.npz")["t"]) == 30
+
+
+def test_the_cli_parser_stays_light():
+    """The CLI builds its parser before it imports MuJoCo (a broken MUJOCO_GL breaks `import mujoco`, and the CLI
+    handles that after parsing): `arm run`'s options must not import MuJoCo."""
+    import subprocess
+    import sys
+
+    probe = "import sys, teleop_mj.cli as c; c.build_parser(); print('mujoco' in sys.modules)"
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert p.returncode == 0 and p.stdout.strip() == "False", p.stderr
+
+
+def test_a_broken_mujoco_gl_costs_the_video_only(tmp_path):
+    """MUJOCO_GL that breaks `import mujoco`: the CLI drops it; the run is made, its video skipped with the reason."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "nogl"
+    env = dict(os.environ, MUJOCO_GL="bogus", PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, "-m", "teleop_mj", "arm", "run", "--model", "arm2", "--duration", "0.02",
+                        "--out", str(out), "--no-rerun", "--no-figures", "--quiet"], capture_output=True, text=True,
+                       timeout=300, env=env, cwd=tmp_path)
+    assert p.returncode == 0 and "warning: no video: MUJOCO_GL=bogus does not work" in p.stderr, p.stderr
+    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert "MUJOCO_GL=bogus" in s["artifacts"]["video"]["skipped"] and not (out / "video.mp4").exists()
