@@ -1,4 +1,4 @@
-"""Command line: `teleop-mj run | compare | scenarios` (also `python -m teleop_mj`).
+"""Command line: `teleop-mj run | compare | scenarios | arm run | ...` (also `python -m teleop_mj`).
 
 Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
 existing non-empty --out without --force, an --out in use by another run), reported in one line

@@ -120,7 +120,7 @@ def write_figures(folder: Path, pair: arm.Pair, log: dict, alpha: float, beta: f
         panels += [(f"axis {a}: |{sig},{a}|", unit, [(f"{sig},{a}", log[sig][:, i], "-")], True)
                    for i, a in enumerate(axes)]
         figure("position_error.png" if sig == "e_P" else "force_error.png", what, panels)
-    forces = [("|f_e| (norm)", "N", [("|f_h|", norm(log["f_h"]), "-"), ("beta |f_e|", beta * norm(log["f_e"]), "--")],
+    forces = [("norms |f_h| and beta |f_e|", "N", [("|f_h|", norm(log["f_h"]), "-"), ("beta |f_e|", beta * norm(log["f_e"]), "--")],
                False)]
     forces += [(f"axis {a}", "N", [("f_h", log["f_h"][:, i], "-"), ("-beta f_e", -beta * log["f_e"][:, i], "--")],
                 False) for i, a in enumerate(axes)]
