@@ -1,4 +1,4 @@
-"""Command line: `teleop-mj run | compare | scenarios` (also `python -m teleop_mj`).
+"""Command line: `teleop-mj run | compare | scenarios | arm run | ...` (also `python -m teleop_mj`).
 
 Exit codes: 0 success; 2 bad input (usage, unknown key, bad value, unreadable scenario file, an
 existing non-empty --out without --force, an --out in use by another run), reported in one line
@@ -144,12 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
                      " their ports and the wires between them) on --scenario with --set")
     ctl.add_argument("--scenario", default="lift", metavar="NAME|FILE", help="the scenario of --diagram (default lift)")
     ctl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    from teleop_mj import arm_run
     from teleop_mj.analysis import command as transparency_command
     from teleop_mj.analysis import margin as margin_command
     from teleop_mj.analysis import tradeoff as tradeoff_command
     from teleop_mj.live import command as site_command
     from teleop_mj.sweep import command as sweep_command
 
+    arm_run.add_parser(sub)
     transparency_command.add_parser(sub)
     margin_command.add_parser(sub)
     tradeoff_command.add_parser(sub)
@@ -331,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
             print(registry.describe(engine.form, tuple(args.specs)))
             return EXIT_OK
         _import_mujoco()
+        from teleop_mj import arm_run
         from teleop_mj.analysis import command as transparency_command
         from teleop_mj.analysis import margin as margin_command
         from teleop_mj.analysis import tradeoff as tradeoff_command
@@ -339,7 +342,8 @@ def main(argv: list[str] | None = None) -> int:
 
         commands = {"run": cmd_run, "compare": cmd_compare, "transparency": transparency_command.run,
                     "sweep": sweep_command.run, "margin": margin_command.run, "tradeoff": tradeoff_command.run,
-                    "site": site_command.run}
+                    "site": site_command.run, "arm": arm_run.command}
+        args.gl_error = _gl_error  # why the user's MUJOCO_GL was dropped, or "": a command's video says it
         code = commands[args.command](args, argv)
         if code == EXIT_OK and stop_requested():  # a signal after the last point that checks for it
             return EXIT_INTERRUPTED.get(stop_requested(), 130)
