@@ -5,10 +5,8 @@ deferred update, the built ports (the law's closed forms: tests/laws/test_passiv
 import math
 
 import numpy as np
-import pytest
 
 from teleop_mj.engine import simulate
-from teleop_mj.laws import passive_layer as layer
 from teleop_mj.scenario import preset
 
 T = 1e-4  # the lift's control period [s]
