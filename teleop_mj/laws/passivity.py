@@ -101,3 +101,26 @@ def split(F, v):
     """A port's (p_in, p_out, F, v) from its power pair: P = F v split by sign."""
     p = F * v
     return (p, 0.0, F, v) if p > 0.0 else (0.0, -p, F, v)
+
+
+@jitable
+def axes(p_in, p_out, F, v, natural):
+    """One port over k axes (a multi-DOF channel, one observer per port): the axes' (p_in, p_out, F, v), as
+    each axis's half gives them, made into the port's (p_in, p_out, |F|, |v|) for ``step``. Its power is the
+    sum over the axes, F . v: the net power split by its sign, or with ``natural`` the axes' own splits summed
+    (a wave port's u . u / 2 in, w . w / 2 out). ``step``'s damping then acts on every axis alike: an impedance
+    port's F + a v dissipates a |v|^2 T, an admittance port's v + c F dissipates c |F|^2 T, what ``step`` adds
+    to E_pc with x^2 = |v|^2 or |F|^2; its caps bound a and |c F|. For k = 1 this is the scalar port."""
+    P_in = 0.0
+    P_out = 0.0
+    F2 = 0.0
+    v2 = 0.0
+    for a in range(len(F)):
+        P_in += p_in[a]
+        P_out += p_out[a]
+        F2 += F[a] * F[a]
+        v2 += v[a] * v[a]
+    if natural == 0.0:
+        P = P_in - P_out
+        P_in, P_out = (P, 0.0) if P > 0.0 else (0.0, -P)
+    return P_in, P_out, math.sqrt(F2), math.sqrt(v2)

@@ -182,9 +182,7 @@ def nominal_terms(c, a_m0, a_s0):
 def virtual(c, A_m, A_s, tau_m, tau_s):
     """(u_P, u_F) that the torques produce: eqs. (11), (13), u_P = A_m tau_m - alpha A_s tau_s,
     u_F = D_hn A_m tau_m + beta D_en A_s tau_s."""
-    x = matvec(A_m, tau_m)
-    y = matvec(A_s, tau_s)
-    return x - c.alpha * y, c.D_hn * x + c.bD_en * y
+    return combine(c, matvec(A_m, tau_m), matvec(A_s, tau_s))
 
 
 # ------------------------------------------------------------------ the torque map, eq. (14)
@@ -359,16 +357,22 @@ def force_law(c, e_F, f_2n, d_F_hat):
 
 # ------------------------------------------------------------------ one control step, centralised
 @jitable(inline="never")
-def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_h, f_e, contact, A_m, A_s, J_m,
-                 J_s, a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s):
-    """The paper's centralised step on arrays, as teleop_mj.laws.tsm.step for the lever: errors (7) and
-    f_1n, f_2n (10), (12); the observers' estimates (an empty L: no observer, d_hat = 0; the force observer
-    restarted at contact onset); the law (26)-(28), u_F = 0 out of contact; the torque map (14) per side with
-    its damping and null-space term; the motors' limits; the observers' updates with the virtual inputs the
-    applied torques really produce (eqs. 11, 13 on them: clipping and damping both change them).
+def combine(c, v_m, v_s):
+    """(u_P, u_F) of the sides' task accelerations v_m = A_m tau_m, v_s = A_s tau_s: eqs. (11), (13)
+    (``virtual`` on torques; a split site receives the other side's v in its packets)."""
+    return v_m - c.alpha * v_s, c.D_hn * v_m + c.bD_en * v_s
 
-    Returns (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, z_P, z_F, in_contact, lam2_m, lam2_s,
-    cond_m, cond_s, saturated)."""
+
+@jitable(inline="never")
+def law_step(c, L_P, z_P, L_F, z_F, force_loop, x_m, dx_m, x_s, dx_s, f_h, f_e, contact, A_m, A_s, J_m, J_s,
+             a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s):
+    """The law of a step without the observers' update: errors (7) and f_1n, f_2n (10), (12); the observers'
+    estimates (an empty L: no observer, d_hat = 0; the force observer restarted at contact onset); the law
+    (26)-(28), u_F = 0 out of contact; the torque map (14) per side with its damping and null-space term; the
+    motors' limits. ``observe`` then updates the observers with the virtual inputs really applied.
+
+    Returns (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, eps_P, eps_F, z_F, f_1n, f_2n, lam2_m,
+    lam2_s, cond_m, cond_s, saturated); z_F is the force observer's state after a restart at contact onset."""
     k = x_m.shape[0]
     e_P = x_m - c.alpha * x_s
     de_P = dx_m - c.alpha * dx_s
@@ -395,10 +399,34 @@ def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_
     tau_s, lam2_s, cond_s = side_torque(A_s, J_s, v_s, tau0_s, c.eps_rel, c.lam_rel)
     tau_m, sat_m = clip(tau_m, lo_m, hi_m)
     tau_s, sat_s = clip(tau_s, lo_s, hi_s)
-    u_P_a, u_F_a = virtual(c, A_m, A_s, tau_m, tau_s)
+    return (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, eps_P, eps_F, z_F, f_1n, f_2n, lam2_m,
+            lam2_s, cond_m, cond_s, sat_m or sat_s)
+
+
+@jitable(inline="never")
+def observe(L_P, z_P, eps_P, L_F, z_F, eps_F, contact, v_P, v_F, dt):
+    """The observers' update (20) of a step: v_P = u_P + f_1n, v_F = u_F + f_2n with the virtual inputs of the
+    torques really applied; the force observer only in contact. Returns (z_P, z_F)."""
     if L_P.shape[0] > 0:
-        z_P = observer_update(L_P, z_P, eps_P, u_P_a + f_1n, dt)
+        z_P = observer_update(L_P, z_P, eps_P, v_P, dt)
     if contact and L_F.shape[0] > 0:
-        z_F = observer_update(L_F, z_F, eps_F, u_F_a + f_2n, dt)
+        z_F = observer_update(L_F, z_F, eps_F, v_F, dt)
+    return z_P, z_F
+
+
+@jitable(inline="never")
+def control_step(c, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_h, f_e, contact, A_m, A_s, J_m,
+                 J_s, a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s):
+    """The paper's centralised step on arrays, as teleop_mj.laws.tsm.step for the lever: ``law_step``, then
+    ``observe`` with the virtual inputs the applied torques really produce (eqs. 11, 13 on them: clipping and
+    damping both change them).
+
+    Returns (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, z_P, z_F, in_contact, lam2_m, lam2_s,
+    cond_m, cond_s, saturated)."""
+    (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, eps_P, eps_F, z_F, f_1n, f_2n, lam2_m, lam2_s,
+     cond_m, cond_s, sat) = law_step(c, L_P, z_P, L_F, z_F, force_loop, x_m, dx_m, x_s, dx_s, f_h, f_e, contact,
+                                     A_m, A_s, J_m, J_s, a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s)
+    u_P_a, u_F_a = virtual(c, A_m, A_s, tau_m, tau_s)
+    z_P, z_F = observe(L_P, z_P, eps_P, L_F, z_F, eps_F, contact, u_P_a + f_1n, u_F_a + f_2n, dt)
     return (tau_m, tau_s, u_P, u_F, d_P_hat, d_F_hat, e_P, de_P, e_F, z_P, z_F, contact, lam2_m, lam2_s, cond_m,
-            cond_s, sat_m or sat_s)
+            cond_s, sat)
