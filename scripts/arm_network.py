@@ -76,6 +76,8 @@ def run_arch(model, arch, a):
            "wall_s": time.perf_counter() - t0, "alpha_task": r["rho"], "beta": a.beta,
            "E_net_min_J": r["E_net_min_J"], "E_step_max_J": r["E_step_max_J"],
            "tdpa_acting_fraction": {"master": float(np.mean(r["pc_m"] > 0)), "slave": float(np.mean(r["pc_s"] > 0))}}
+    # TDPA's yield at an admittance slave (pp, pf) accumulates into a drift of its command from the master's
+    out["drift_final_rad"] = float(np.linalg.norm(r["drift_s"][-1]))
     out["bound_holds"] = out["E_net_min_J"] >= BOUND
     out["bound_within_one_period"] = out["E_net_min_J"] >= -out["E_step_max_J"]
     return out
@@ -102,7 +104,8 @@ def line(r):
         f = r["tdpa_acting_fraction"]
         s += (f"; min E_net {r['E_net_min_J']:.3e} J (>= -1e-9: {'yes' if r['bound_holds'] else 'NO'};"
               f" E_step_max {r['E_step_max_J']:.3e} J: {'within' if r['bound_within_one_period'] else 'OUTSIDE'}),"
-              f" TDPA acting {100 * f['master']:.1f} % / {100 * f['slave']:.1f} %")
+              f" TDPA acting {100 * f['master']:.1f} % / {100 * f['slave']:.1f} %,"
+              f" final |drift| {r['drift_final_rad']:.3g} rad")
     return s + f"; {r['wall_s']:.0f} s wall"
 
 

@@ -88,7 +88,8 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
     vert = p.axes.index("z") if "z" in p.axes else 0
     zero_m, zero_s = np.zeros(p.master.n), np.zeros(p.slave.n)
     log: dict[str, list] = {n: [] for n in ("t", "e_P", "e_F", "e_q", "x_m", "x_s", "f_h", "f_e", "tau_m", "tau_s",
-                                            "saturated", "s_e", "E_net", "W_m", "W_s", "pc_m", "pc_s", "contact")}
+                                            "saturated", "s_e", "E_net", "W_m", "W_s", "pc_m", "pc_s", "contact",
+                                            "drift_s")}
     E_net_min, E_step_max, E_prev = math.inf, 0.0, 0.0
     for j in range(int(round(duration / dt))):
         t = j * dt
@@ -119,7 +120,7 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
                             ("tau_s", tau_s), ("saturated", sat_m or sat_s), ("s_e", body_height(plant)),
                             ("E_net", master.W + slave.W), ("W_m", master.W), ("W_s", slave.W),
                             ("pc_m", master.port.state.damping), ("pc_s", slave.port.state.damping),
-                            ("contact", contact)):
+                            ("contact", contact), ("drift_s", [getattr(s, "drift", 0.0) for s in slave.half.s])):
                 log[name].append(np.copy(v))
         ext = tau_ext * math.sin(2 * math.pi * t)
         plant.step(tau_m, tau_s, muscles(hand, path_params, t, vert, x_h, dx_h, f_h), ext + zero_m, ext + zero_s)
