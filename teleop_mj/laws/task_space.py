@@ -19,13 +19,15 @@ near a singularity and a null-space term for a redundant arm (n > k).
 
 Rules (beyond teleop_mj.laws'): arguments are float64 numpy arrays (vectors, k x n matrices) and floats;
 every product and sum is an explicit loop in a fixed order (no BLAS, no LAPACK: numba's linalg needs
-SciPy, and an explicit loop gives the same bits in Python and in a kernel); results are new arrays. Every
-function is ``jitable(inline="never")``: numba 0.68's own inlining of these array functions into one another
+SciPy, and an explicit loop gives the same bits in Python and in a kernel); square roots by math.sqrt, never
+``x ** 0.5`` (numba folds a literal 0.5 power into sqrt, which libm's pow does not always match); results are
+new arrays. Every function is ``jitable(inline="never")``: numba 0.68's own inlining of these array functions into one another
 trips its IR checks (teleop_mj.laws.jitable says why "never" is the safe choice).
 """
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 
 import numpy as np
@@ -105,7 +107,7 @@ def cholesky_solve(G, b):
             for c in range(j):
                 s -= L[i, c] * L[j, c]
             if i == j:
-                L[i, i] = s**0.5 if s > 0.0 else np.nan
+                L[i, i] = math.sqrt(s) if s > 0.0 else np.nan
             else:
                 L[i, j] = s / L[j, j]
     y = np.zeros(k)
@@ -143,8 +145,8 @@ def eig_min_max(G):
                 if S[p, q] == 0.0:
                     continue
                 theta = (S[q, q] - S[p, p]) / (2.0 * S[p, q])
-                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + (theta * theta + 1.0) ** 0.5)
-                c = 1.0 / (t * t + 1.0) ** 0.5
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
                 s = t * c
                 for r in range(k):  # S <- S R (columns p, q)
                     srp, srq = S[r, p], S[r, q]
@@ -209,7 +211,7 @@ def damping(A, J, eps_rel, lam_rel):
         tr += G[i, i]
     lo, _hi = eig_min_max(G)
     smin2 = lo if lo > 0.0 else 0.0
-    cond = (smin2 * k / tr) ** 0.5 if tr > 0.0 else 0.0
+    cond = math.sqrt(smin2 * k / tr) if tr > 0.0 else 0.0
     if cond >= eps_rel:
         return 0.0, cond
     GA = gram(A, 0.0)

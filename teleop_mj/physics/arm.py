@@ -311,7 +311,7 @@ class Nominal:
             mujoco.mj_jacSite(m, d, self._jp, None, s.site)
             J = self._jp[p.axis_index][:, s.dofs].copy()
             mujoco.mj_jacDot(m, d, self._jp, None, d.site_xpos[s.site], s.body)
-            dJdq = self._jp[p.axis_index][:, s.dofs] @ np.asarray(dq, dtype=float)
+            dJdq = ts.matvec(self._jp[p.axis_index][:, s.dofs], np.asarray(dq, dtype=float))
             # A^T = M^-1 J^T over the whole tree; the arms' chains are separate, so the block is the side's own
             Jfull = np.zeros((p.k, m.nv))
             Jfull[:, s.dofs] = J
@@ -319,7 +319,7 @@ class Nominal:
             mujoco.mj_solveM(m, d, MinvJT, Jfull)
             A = MinvJT[:, s.dofs].copy()
             x = d.site_xpos[s.site][p.axis_index] - self.x0[name]
-            out.append(Terms(x, J @ np.asarray(dq, dtype=float), J, self._M[np.ix_(s.dofs, s.dofs)].copy(),
+            out.append(Terms(x, ts.matvec(J, np.asarray(dq, dtype=float)), J, self._M[np.ix_(s.dofs, s.dofs)].copy(),
                              bias[s.dofs] - d.qfrc_passive[s.dofs], dJdq, A))
         return out[0], out[1]
 
@@ -349,7 +349,7 @@ class Plant:
     def site_vel(self, site) -> tuple[np.ndarray, np.ndarray]:
         """(world position, linear velocity) of a site at the current state."""
         mujoco.mj_jacSite(self.m, self.d, self._jp, None, site)
-        return self.d.site_xpos[site].copy(), self._jp @ self.d.qvel
+        return self.d.site_xpos[site].copy(), ts.matvec(self._jp, self.d.qvel)
 
     def state(self):
         """(q_m, dq_m, q_s, dq_s) of the current state."""
