@@ -78,6 +78,12 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
     row = 0
     vel = np.zeros((4, 3))
     pos = np.zeros((4, 3))
+    # the nominal terms' buffers, filled in place every step
+    J_m, Jd_m, A_m = np.zeros((k, nm_)), np.zeros((k, nm_)), np.zeros((k, nm_))
+    J_s, Jd_s, A_s = np.zeros((k, ns_)), np.zeros((k, ns_)), np.zeros((k, ns_))
+    x_m, x_s, c_m, c_s = np.zeros(k), np.zeros(k), np.zeros(nm_), np.zeros(ns_)
+    xm_p, vm, xh, vh = np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k)
+    f_e, f_h3, mus, F = np.zeros(k), np.zeros(3), np.zeros(k), np.zeros(3)
     done = 0
     for i in range(steps):
         t = i * dt
@@ -104,45 +110,38 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
         mj_comVel(nm, nd)
         mj_passive(nm, nd)
         mj_rne(nm, nd, 0, bias_adr)
-        terms = []
         for side in range(2):
             site = m_site if side == 0 else s_site
             body = m_body if side == 0 else s_body
             dofs = m_dofs if side == 0 else s_dofs
             dq = dq_m if side == 0 else dq_s
             x0 = x0_nm if side == 0 else x0_ns
+            J, Jd, A, x, cc = (J_m, Jd_m, A_m, x_m, c_m) if side == 0 else (J_s, Jd_s, A_s, x_s, c_s)
             n = dofs.shape[0]
             mj_jacSite(nm, nd, jp_adr, 0, site)
-            J = np.zeros((k, n))
             for a in range(k):
                 for jj in range(n):
                     J[a, jj] = jp[ax[a], dofs[jj]]
             for r in range(3):
                 point[r] = n_site_xpos[site, r]
             mj_jacDot(nm, nd, jp_adr, 0, point_adr, body)
-            Jd = np.zeros((k, n))
             for a in range(k):
                 for jj in range(n):
                     Jd[a, jj] = jp[ax[a], dofs[jj]]
-            dJdq = ts.matvec(Jd, dq)
             Jfull[:, :] = 0.0
             for a in range(k):
                 for jj in range(n):
                     Jfull[a, dofs[jj]] = J[a, jj]
             mj_solveM(nm, nd, MinvJT_adr, Jfull_adr, k)
-            A = np.zeros((k, n))
             for a in range(k):
                 for jj in range(n):
                     A[a, jj] = MinvJT[a, dofs[jj]]
-            x = np.zeros(k)
             for a in range(k):
                 x[a] = n_site_xpos[site, ax[a]] - x0[a]
-            cc = np.zeros(n)
             for jj in range(n):
                 cc[jj] = bias[dofs[jj]] - n_passive[dofs[jj]]
-            terms.append((x, ts.matvec(J, dq), J, cc, dJdq, A))
-        x_m, dx_m, J_m, c_m, dJdq_m, A_m = terms[0]
-        x_s, dx_s, J_s, c_s, dJdq_s, A_s = terms[1]
+        dx_m, dJdq_m = ts.matvec(J_m, dq_m), ts.matvec(Jd_m, dq_m)
+        dx_s, dJdq_s = ts.matvec(J_s, dq_s), ts.matvec(Jd_s, dq_s)
         # ---- the couplings (Plant.couplings) at the plant's state
         for si in range(4):
             site = m_site if si == 0 else (hand_site if si == 1 else (s_site if si == 2 else body_site))
@@ -153,10 +152,6 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
                 for jj in range(nv):
                     s += jp[r, jj] * qvel[jj]
                 vel[si, r] = s
-        xm_p = np.zeros(k)
-        vm = np.zeros(k)
-        xh = np.zeros(k)
-        vh = np.zeros(k)
         for a in range(k):
             xm_p[a] = pos[0, ax[a]] - x0_m[ax[a]]
             xh[a] = pos[1, ax[a]] - x0_h[ax[a]]
@@ -164,8 +159,7 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
             vh[a] = vel[1, ax[a]]
         f_h = ts.grip(K_h, D_h, xm_p, vm, xh, vh)
         f_e3, contact = ts.push(K_e, D_e, normal, pos[2], vel[2], pos[3], vel[3])
-        f_e = np.zeros(k)
-        f_h3 = np.zeros(3)
+        f_h3[:] = 0.0
         for a in range(k):
             f_e[a] = f_e3[ax[a]]
             f_h3[ax[a]] = f_h[a]
@@ -178,7 +172,6 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
          sat) = ts.control_step(law, L_P, z_P, L_F, z_F, force_loop, dt, x_m, dx_m, x_s, dx_s, f_h, f_e, True, A_m,
                                 A_s, J_m, J_s, a_m0, a_s0, tau0_m, tau0_s, lo_m, hi_m, lo_s, hi_s)
         s_r, ds_r, dds_r = base_path(path_params, t)
-        mus = np.zeros(k)
         for a in range(k):
             if a == vert:
                 mus[a] = muscle_force(hand, s_r, ds_r, dds_r, xh[a], vh[a], f_h[a])
@@ -207,7 +200,6 @@ def _loop(pm, pd, nm, nd, steps, dt, log_every, vert, law, L_P, L_F, hand, path_
             sign = -1.0 if (w == 0 or w == 2) else 1.0
             if body == 0:
                 continue
-            F = np.zeros(3)
             for r in range(3):
                 F[r] = sign * (f_h3[r] if w < 2 else f_e3[r])
                 xfrc[body, r] += F[r]
@@ -304,3 +296,49 @@ def simulate(path, law, *, L_P, L_F, hand, path_params, duration, K_h, D_h, K_e,
     out = {n: v[:row] for n, v in log.items()}
     out.update(steps=done, wall_s=wall, compile_s=compile_s)
     return out
+
+
+def _floor(pm, pd, nm, nd, steps, sites_n, bodies_n, sites_p, jp_adr, bias_adr, Jfull_adr, MinvJT_adr, point_adr, k):
+    """Only the MuJoCo calls of one step of ``_loop`` (the nominal stages, its Jacobians and solves, the plant's
+    site Jacobians, mj_step2 / mj_step1): what the loop costs before any law runs."""
+    for _i in range(steps):
+        mj_kinematics(nm, nd)
+        mj_comPos(nm, nd)
+        mj_crb(nm, nd)
+        mj_factorM(nm, nd)
+        mj_comVel(nm, nd)
+        mj_passive(nm, nd)
+        mj_rne(nm, nd, 0, bias_adr)
+        for s in range(sites_n.shape[0]):
+            mj_jacSite(nm, nd, jp_adr, 0, sites_n[s])
+            mj_jacDot(nm, nd, jp_adr, 0, point_adr, bodies_n[s])
+            mj_solveM(nm, nd, MinvJT_adr, Jfull_adr, k)
+        for s in range(sites_p.shape[0]):
+            mj_jacSite(pm, pd, jp_adr, 0, sites_p[s])
+        mj_step2(pm, pd)
+        mj_step1(pm, pd)
+
+
+_compiled_floor = None
+
+
+def mujoco_floor_us(path, steps) -> float:
+    """Microseconds a step of the MuJoCo calls alone that the compiled loop makes (``_floor``), from the rest pose
+    of ``path`` with no torques: the part of its time no law can remove."""
+    global _compiled_floor
+    if _compiled_floor is None:
+        _compiled_floor = numba.njit(cache=False)(_floor)
+    plant = Plant(path, K_h=0.0, D_h=0.0, K_e=0.0, D_e=0.0)
+    p = plant.pair
+    nominal = Nominal(path, p)
+    m, d, nm, nd = plant.m, plant.d, nominal.m, nominal.d
+    jp, bias = np.zeros((3, m.nv)), np.zeros(m.nv)
+    Jfull, MinvJT, point = np.zeros((p.k, m.nv)), np.zeros((p.k, m.nv)), np.zeros(3)
+    args = (m._address, d._address, nm._address, nd._address, 0, np.array([p.master.site, p.slave.site]),
+            np.array([p.master.body, p.slave.body]), np.array([p.master.site, p.hand_site, p.slave.site, p.body_site]),
+            jp.ctypes.data, bias.ctypes.data, Jfull.ctypes.data, MinvJT.ctypes.data, point.ctypes.data, p.k)
+    _compiled_floor(*args)
+    args = args[:4] + (steps,) + args[5:]
+    t0 = time.perf_counter()
+    _compiled_floor(*args)
+    return 1e6 * (time.perf_counter() - t0) / steps
