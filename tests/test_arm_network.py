@@ -110,8 +110,17 @@ def test_one_axis_is_the_levers_half_and_tdpa(arch):
 # ------------------------------------------------------------------ the two-site loop on arm2
 def test_alike_arms_map_joints_onto_scaled_task_motions():
     pair = arm.load_pair(ARM2)
-    rho, resid, _, _ = arm_network.similarity(pair, arm.Nominal(ARM2, pair))
+    nominal = arm.Nominal(ARM2, pair)
+    rho, resid, _, _ = arm_network.similarity(pair, nominal)
     assert rho == pytest.approx(0.6, rel=1e-12) and resid < 1e-12
+    # on every pose, not only at rest: the same angles put the master's tip at rho times the slave's displacement
+    rng = np.random.default_rng(1)
+    q0 = pair.model.key_qpos[pair.rest][pair.master.qpos]
+    for _ in range(20):
+        q = q0 + rng.uniform(-1.0, 1.0, 2)
+        tm, tsl = nominal.evaluate(q, np.zeros(2), q, np.zeros(2))
+        np.testing.assert_allclose(tm.x, rho * tsl.x, atol=1e-14)
+        assert np.abs(tsl.x).max() > 1e-2
 
 
 def test_joint_space_needs_alike_arms():

@@ -67,7 +67,8 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
     that f_h = -beta f_e in task space. gains: the lever's tip gains (teleop_mj.control.architectures.ArchGains),
     mapped to each joint by ``arm_sites.joint_gains``. Each site adds its side's nominal bias c_n(q, dq) and
     clips to its motors' limits. Returns a dict of arrays logged every ``log_every`` steps (e_P = x_m - rho x_s
-    and e_F = f_h + beta f_e in task space, E_net = W_m + W_s)."""
+    and e_F = f_h + beta f_e in task space, E_net = W_m + W_s; ``similarity_residual``: how far the arms are from
+alike, e_P being exact at 0)."""
     plant = Plant(path, K_h=K_h, D_h=D_h, K_e=K_e, D_e=D_e, model=plant_model)
     p = plant.pair
     if p.master.n != p.slave.n:
@@ -75,7 +76,7 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
                             f" {p.master.n} and {p.slave.n} joints")
     nominal = Nominal(path, p, model=nominal_model)
     dt = float(p.model.opt.timestep)
-    rho, _resid, t0m, t0s = similarity(p, nominal)
+    rho, resid, t0m, t0s = similarity(p, nominal)
     beta_q = rho * beta
     g = arm_sites.joint_gains(gains, t0m.J, t0s.J, t0m.M, t0s.M, 1.0, beta_q)
     m_tip_m, m_tip_s = g.pop("m_tip_m"), g.pop("m_tip_s")
@@ -128,6 +129,7 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
             break
     out = {n: np.array(v) for n, v in log.items()}
     out["rho"], out["E_net_min_J"], out["E_step_max_J"] = rho, E_net_min, E_step_max
+    out["similarity_residual"] = resid  # 0: x_m = rho x_s exactly on the 1:1 joint map; else e_P is approximate
     out["channel"] = {"forward": fwd.stats(), "backward": bwd.stats()}
     return out
 
