@@ -18,6 +18,7 @@ compiles it once (``compile_s`` in the result).
 from __future__ import annotations
 
 import ctypes
+import glob
 import math
 import os
 import time
@@ -34,7 +35,8 @@ try:
 except ImportError:  # pragma: no cover - the package runs without numba; this loop needs it
     numba = None
 
-_LIB = ctypes.CDLL(os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}"))
+# the library the bindings load (the same handle): libmujoco.so.<version> on Linux, libmujoco.<version>.dylib on macOS
+_LIB = ctypes.CDLL(sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*")))[0])
 _P, _I = ctypes.c_int64, ctypes.c_int
 
 
