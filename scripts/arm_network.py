@@ -2,7 +2,8 @@
 and the command line do not take arms yet; the lever's runs use none of this).
 
 1. The classic architectures per joint (pp, pf, 4ch, wave: joint space, the arms being alike), TDPA at both
-   ports (one observer per port, power F . v over the joints), over --delay one way (default 50 ms).
+   ports (one observer per port, power F . v over the joints), over --delay one way (default 50 ms); with
+   --space task per task axis instead (any pair; motion scale --alpha).
 2. The paper's method split causally (endob-applied: each site's observers fed only the torques really applied,
    the other site's travelling in its packets), over --applied-delay one way (default 1 ms).
 
@@ -13,7 +14,8 @@ RMS |e_P| and |e_F| in the lifted window (s_e > 1 mm), and for TDPA min E_net ov
 bound (>= -1e-9 J, and the lever's tolerance, minus the largest energy one control period moved through the
 ports), where TDPA's controllers acted, saturation.
 
-    python scripts/arm_network.py [--duration 10] [--archs pp pf 4ch wave] [--delay 0.05] [--jitter 0]
+    python scripts/arm_network.py [--duration 10] [--archs pp pf 4ch wave] [--delay 0.05] [--space joint]
+                                  [--jitter 0]
                                   [--loss 0] [--applied-delay 0.001] [--no-applied] [--json F]
 """
 
@@ -71,13 +73,14 @@ def run_arch(model, arch, a):
     pair, kw = common(model, a.duration, a.log_every, a.amp)
     t0 = time.perf_counter()
     r = arm_network.simulate_sites(model, arch, ArchGains(), beta=a.beta, delay=a.delay, jitter=a.jitter,
-                                   loss=a.loss, seed=a.seed, tdpa=True, **kw)
-    out = {"run": arch, "delay_s": a.delay, **summary(pair, r, a.duration, a.log_every),
+                                   loss=a.loss, seed=a.seed, tdpa=True, space=a.space, alpha=a.alpha, **kw)
+    out = {"run": arch if a.space == "joint" else f"{arch} (task)", "delay_s": a.delay, "space": a.space,
+           **summary(pair, r, a.duration, a.log_every),
            "wall_s": time.perf_counter() - t0, "alpha_task": r["rho"], "beta": a.beta,
            "E_net_min_J": r["E_net_min_J"], "E_step_max_J": r["E_step_max_J"],
            "tdpa_acting_fraction": {"master": float(np.mean(r["pc_m"] > 0)), "slave": float(np.mean(r["pc_s"] > 0))}}
     # TDPA's yield at an admittance slave (pp, pf) accumulates into a drift of its command from the master's
-    out["drift_final_rad"] = float(np.linalg.norm(r["drift_s"][-1]))
+    out["drift_final"] = float(np.linalg.norm(r["drift_s"][-1]))  # rad per joint, m per task axis
     out["bound_holds"] = out["E_net_min_J"] >= BOUND
     out["bound_within_one_period"] = out["E_net_min_J"] >= -out["E_step_max_J"]
     return out
@@ -105,7 +108,7 @@ def line(r):
         s += (f"; min E_net {r['E_net_min_J']:.3e} J (>= -1e-9: {'yes' if r['bound_holds'] else 'NO'};"
               f" E_step_max {r['E_step_max_J']:.3e} J: {'within' if r['bound_within_one_period'] else 'OUTSIDE'}),"
               f" TDPA acting {100 * f['master']:.1f} % / {100 * f['slave']:.1f} %,"
-              f" final |drift| {r['drift_final_rad']:.3g} rad")
+              f" final |drift| {r['drift_final']:.3g} {'rad' if r['space'] == 'joint' else 'm'}")
     return s + f"; {r['wall_s']:.0f} s wall"
 
 
@@ -115,12 +118,16 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--archs", nargs="*", default=["pp", "pf", "4ch", "wave"])
     ap.add_argument("--delay", type=float, default=0.05, help="one-way delay of the architectures' runs [s]")
+    ap.add_argument("--space", choices=("joint", "task"), default="joint",
+                    help="the architectures per joint (alike arms, alpha = their size ratio) or per task axis"
+                         " (--alpha)")
     ap.add_argument("--applied-delay", type=float, default=0.001, help="one-way delay of the endob-applied run [s]")
     ap.add_argument("--no-applied", action="store_true", help="skip the endob-applied run")
     ap.add_argument("--jitter", type=float, default=0.0, help="extra delay per packet, uniform on [0, jitter] [s]")
     ap.add_argument("--loss", type=float, default=0.0, help="probability that a packet is lost")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--alpha", type=float, default=params.Teleop().alpha, help="the paper's method's motion scale")
+    ap.add_argument("--alpha", type=float, default=params.Teleop().alpha,
+                    help="motion scale of the paper's method and of --space task")
     ap.add_argument("--beta", type=float, default=params.Teleop().beta, help="force scale (task space)")
     ap.add_argument("--amp", type=float, default=params.Operator().s_ref_amp, help="the hand path's amplitude [m]")
     ap.add_argument("--log-every", type=int, default=10)

@@ -143,6 +143,19 @@ def test_tdpa_never_acts_at_zero_delay_with_a_passive_coupling(arch):
     assert np.abs(r["tau_s"]).max() > 1.0  # the coupling did work
 
 
+@pytest.mark.parametrize("path, alpha, beta, amp", [(ARM2, 0.2, 0.04, 0.2), (TOUCH, 0.25, 0.1, -0.02)])
+def test_task_space_coupling_of_any_pair(path, alpha, beta, amp):
+    """space="task": one axis per task axis, for unlike arms too (touch_ur5e: 3 and 6 joints, the slave's null space
+    held); on a wire TDPA never acts on pf, the master tracks, and the run is the one with the controllers off."""
+    kw = dict(RUN, path_params=OpPath(amp, OP.t_turn, 1), space="task", alpha=alpha, beta=beta, duration=0.2)
+    on = arm_network.simulate_sites(path, "pf", ArchGains(), tdpa=True, **kw)
+    off = arm_network.simulate_sites(path, "pf", ArchGains(), tdpa=False, **kw)
+    assert np.all(on["pc_m"] == 0.0) and np.all(on["pc_s"] == 0.0) and on["E_net_min_J"] == 0.0
+    np.testing.assert_array_equal(on["tau_s"], off["tau_s"])
+    assert np.abs(on["x_m"]).max() > 5e-4 and np.abs(on["e_P"]).max() < 0.05 * np.abs(on["x_m"]).max()
+    assert on["similarity_residual"] is None and on["rho"] == alpha
+
+
 def test_the_energy_bound_holds_over_a_delayed_channel():
     """4ch over 50 ms one way: with TDPA min E_net (every step) >= -1e-9 J and its controllers acted; its observers
     alone (no controller) see the channel generate energy."""

@@ -42,14 +42,33 @@ def muscles(hand, path_params, t, vert, x_h, dx_h, f_h):
     return out
 
 
+def rest_terms(pair, nominal):
+    """Both sides' nominal terms at the rest pose, at rest."""
+    d = pair.model.key_qpos[pair.rest]
+    return nominal.evaluate(d[pair.master.qpos], np.zeros(pair.master.n), d[pair.slave.qpos],
+                            np.zeros(pair.slave.n))
+
+
 def similarity(pair, nominal):
     """rho, the master's size over the slave's, and the residual |J_m - rho J_s| / |J_m| at rest: alike arms
-    (rho J_s = J_m on every pose) map joint angles 1:1 onto task motions x_m = rho x_s."""
-    d = pair.model.key_qpos[pair.rest]
-    tm, tsl = nominal.evaluate(d[pair.master.qpos], np.zeros(pair.master.n), d[pair.slave.qpos],
-                               np.zeros(pair.slave.n))
+    (rho J_s = J_m on every pose) map joint angles 1:1 onto task motions x_m = rho x_s. n_m = n_s."""
+    tm, tsl = rest_terms(pair, nominal)
     rho = math.sqrt(float(np.sum(tm.J**2)) / float(np.sum(tsl.J**2)))
     return rho, float(np.linalg.norm(tm.J - rho * tsl.J) / np.linalg.norm(tm.J)), tm, tsl
+
+
+K_NULL, K_POST = 2.0, 20.0  # the null-space hold's damping and posture stiffness (scripts/arm2_demo.py's)
+
+
+def task_torque(terms, F, f, dq, e_q, n):
+    """A side's torque for the task forces F of its axes' halves, less its nominal bias: J^T F, plus on a redundant
+    arm (n > k) the null-space part of the torque that holds it (task_space.hold_torque less c_n, which the caller
+    adds to the whole)."""
+    tau = ts.matTvec(terms.J, F)
+    if n > len(F):
+        tau = tau + ts.null_space(terms.J, ts.hold_torque(terms.c, terms.J, f, dq, K_NULL, e_q, K_POST) - terms.c,
+                                  0.0)
+    return tau
 
 
 def body_height(plant):
@@ -59,7 +78,7 @@ def body_height(plant):
 
 def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h, D_h, K_e, D_e, delay=0.0,
                    delay_back=None, jitter=0.0, loss=0.0, seed=0, tdpa=True, plant_model=None, nominal_model=None,
-                   tau_ext=0.0, perturb=None, log_every=10):
+                   tau_ext=0.0, perturb=None, log_every=10, space="joint", alpha=None):
     """A classic architecture per joint of two alike arms over a channel, TDPA at both ports.
 
     Joint space: joint i of the master with joint i of the slave, angles from the rest pose 1:1 (alpha = 1 in
@@ -68,20 +87,40 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
     mapped to each joint by ``arm_sites.joint_gains``. Each site adds its side's nominal bias c_n(q, dq) and
     clips to its motors' limits. Returns a dict of arrays logged every ``log_every`` steps (e_P = x_m - rho x_s
     and e_F = f_h + beta f_e in task space, E_net = W_m + W_s; ``similarity_residual``: how far the arms are from
-alike, e_P being exact at 0)."""
+    alike, e_P being exact at 0).
+
+    space="task" (any pair, alike or not): one axis per task axis instead, the coordinate the end-effector's x
+    from rest, its rate J dq, its "force sensor" f (f_h, f_e), the scales ``alpha`` and beta as the lever's; the
+    lever's tip gains as they are (the wave impedance beta D_s / alpha); each site's torque is c_n + J^T F, plus on
+    a redundant arm the null-space part of the hold torque (laws.task_space.hold_torque, null_space)."""
     plant = Plant(path, K_h=K_h, D_h=D_h, K_e=K_e, D_e=D_e, model=plant_model)
     p = plant.pair
-    if p.master.n != p.slave.n:
+    task = space == "task"
+    if space not in ("joint", "task") or (task and not (alpha or 0) > 0):
+        raise ValueError(f"simulate_sites: space {space!r}, alpha {alpha!r}: space is 'joint' or 'task' (with"
+                         " alpha > 0)")
+    if not task and p.master.n != p.slave.n:
         raise ArmModelError(f"{path}: {arch} per joint needs alike arms (n_m = n_s), this pair has"
-                            f" {p.master.n} and {p.slave.n} joints")
+                            f" {p.master.n} and {p.slave.n} joints (space='task' couples the task axes)")
     nominal = Nominal(path, p, model=nominal_model)
     dt = float(p.model.opt.timestep)
-    rho, resid, t0m, t0s = similarity(p, nominal)
-    beta_q = rho * beta
-    g = arm_sites.joint_gains(gains, t0m.J, t0s.J, t0m.M, t0s.M, 1.0, beta_q)
-    m_tip_m, m_tip_s = g.pop("m_tip_m"), g.pop("m_tip_s")
-    cm = arm_sites.joint_constants("master", alpha=1.0, beta=beta_q, period=dt, m_tip=m_tip_m, **g)
-    cs = arm_sites.joint_constants("slave", alpha=1.0, beta=beta_q, period=dt, m_tip=m_tip_s, **g)
+    if task:
+        rho, resid, k = alpha, None, p.k
+        t0m, t0s = rest_terms(p, nominal)
+        g = {n: [getattr(gains, n)] * k for n in ("K_s", "D_s", "K_m", "D_m", "B_m")}
+        g.update(b=[beta * gains.D_s / alpha] * k, k_ff=gains.k_ff, C_2=gains.C_2, C_3=gains.C_3, z=gains.z,
+                 a_filter=gains.a_filter)
+        # the task-space masses at rest, 1 / (J M^-1 J^T)_aa (the 4ch Z terms')
+        m_tip_m = [1.0 / float(ts.matvec(t0m.A, t0m.J[a])[a]) for a in range(k)]
+        m_tip_s = [1.0 / float(ts.matvec(t0s.A, t0s.J[a])[a]) for a in range(k)]
+        a_ch, b_ch = alpha, beta
+    else:
+        rho, resid, t0m, t0s = similarity(p, nominal)
+        g = arm_sites.joint_gains(gains, t0m.J, t0s.J, t0m.M, t0s.M, 1.0, rho * beta)
+        m_tip_m, m_tip_s = g.pop("m_tip_m"), g.pop("m_tip_s")
+        a_ch, b_ch = 1.0, rho * beta
+    cm = arm_sites.joint_constants("master", alpha=a_ch, beta=b_ch, period=dt, m_tip=m_tip_m, **g)
+    cs = arm_sites.joint_constants("slave", alpha=a_ch, beta=b_ch, period=dt, m_tip=m_tip_s, **g)
     master, slave = arm_sites.make_arm_sites(arch, cm, cs, period=dt, tdpa=tdpa)
     fwd, bwd = links(dt, delay, delay_back, jitter, loss, seed)
     key = p.model.key_qpos[p.rest]
@@ -100,15 +139,21 @@ alike, e_P being exact at 0)."""
         # one MuJoCo pass for both sites' own terms: each chain's terms depend on its own joints only
         tm, tsl = nominal.evaluate(q_m, dq_m, q_s, dq_s)
         f_h, f_e, _, _, contact, x_h, dx_h = plant.couplings()
-        qm, qs = q_m - q0_m, q_s - q0_s
-        fq_m, fq_s = ts.matTvec(tm.J, f_h), ts.matTvec(tsl.J, f_e)  # the contacts' joint torques, J^T f
-        fwd.push(j, t, master.send(qm, dq_m, fq_m))
-        bwd.push(j, t, slave.send(qs, dq_s, fq_s))
+        if task:  # each axis's coordinate, rate and force: the end-effector's, in task space
+            (qm, vm, fq_m), (qs, vs, fq_s) = (tm.x, tm.dx, f_h), (tsl.x, tsl.dx, f_e)
+        else:  # each joint's angle from rest, its rate and the contact's joint torque J^T f
+            (qm, vm, fq_m) = (q_m - q0_m, dq_m, ts.matTvec(tm.J, f_h))
+            (qs, vs, fq_s) = (q_s - q0_s, dq_s, ts.matTvec(tsl.J, f_e))
+        fwd.push(j, t, master.send(qm, vm, fq_m))
+        bwd.push(j, t, slave.send(qs, vs, fq_s))
         at_m, at_s = bwd.pull(j), fwd.pull(j)
-        tau_m, sat_m = ts.clip(tm.c + master.step(qm, dq_m, fq_m, None if at_m is None else at_m.payload),
-                               p.master.lo, p.master.hi)
-        tau_s, sat_s = ts.clip(tsl.c + slave.step(qs, dq_s, fq_s, None if at_s is None else at_s.payload),
-                               p.slave.lo, p.slave.hi)
+        out_m = master.step(qm, vm, fq_m, None if at_m is None else at_m.payload)
+        out_s = slave.step(qs, vs, fq_s, None if at_s is None else at_s.payload)
+        if task:
+            out_m = task_torque(tm, out_m, f_h, dq_m, q0_m - q_m, p.master.n)
+            out_s = task_torque(tsl, out_s, f_e, dq_s, q0_s - q_s, p.slave.n)
+        tau_m, sat_m = ts.clip(tm.c + out_m, p.master.lo, p.master.hi)
+        tau_s, sat_s = ts.clip(tsl.c + out_s, p.slave.lo, p.slave.hi)
         # the bound's terms every step (not from the decimated log): min E_net, and the largest energy one
         # control period moved through the ports (a deficit is found one step late: the lever's tolerance)
         E_net_min = min(E_net_min, master.W + slave.W)
@@ -116,7 +161,7 @@ alike, e_P being exact at 0)."""
         E_now = ps_m.E_in + ps_m.E_out + ps_s.E_in + ps_s.E_out
         E_step_max, E_prev = max(E_step_max, E_now - E_prev), E_now
         if j % log_every == 0:
-            for name, v in (("t", t), ("e_P", tm.x - rho * tsl.x), ("e_F", f_h + beta * f_e), ("e_q", qm - qs),
+            for name, v in (("t", t), ("e_P", tm.x - rho * tsl.x), ("e_F", f_h + beta * f_e), ("e_q", qm - a_ch * qs),
                             ("x_m", tm.x), ("x_s", tsl.x), ("f_h", f_h), ("f_e", f_e), ("tau_m", tau_m),
                             ("tau_s", tau_s), ("saturated", sat_m or sat_s), ("s_e", body_height(plant)),
                             ("E_net", master.W + slave.W), ("W_m", master.W), ("W_s", slave.W),
