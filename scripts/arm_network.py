@@ -66,6 +66,10 @@ def summary(pair, r, duration, log_every):
     if lifted.any():
         out["rms_e_P_m"] = rms_norm(r["e_P"][lifted])
         out["rms_e_F_N"] = rms_norm(r["e_F"][lifted])
+    # the whole run after its first 0.1 s (a pair without a lifted body: touch_ur5e presses a table)
+    late = r["t"] > 0.1
+    out["rms_e_P_all_m"], out["rms_e_F_all_N"] = rms_norm(r["e_P"][late]), rms_norm(r["e_F"][late])
+    out["max_f_e_N"] = float(np.abs(r["f_e"]).max())
     return out
 
 
@@ -102,7 +106,8 @@ def line(r):
     s = (f"{r['run']:13s} {1e3 * r['delay_s']:5.1f} ms  {r['status']:8s} lift {1e3 * r['lift_max_m']:6.1f} mm"
          f" (lifted {r['lifted_s']:.2f} s), RMS |e_P| {r.get('rms_e_P_m', math.nan):.3e} m,"
          f" RMS |e_F| {r.get('rms_e_F_N', math.nan):.3e} N (alpha {r['alpha_task']:.2f}, beta {r['beta']:.2f}),"
-         f" saturated {100 * r['saturated_fraction']:.1f} %")
+         f" saturated {100 * r['saturated_fraction']:.1f} %; after 0.1 s RMS |e_P| {r['rms_e_P_all_m']:.3e} m,"
+         f" RMS |e_F| {r['rms_e_F_all_N']:.3e} N, max |f_e| {r['max_f_e_N']:.1f} N")
     if "E_net_min_J" in r:
         f = r["tdpa_acting_fraction"]
         s += (f"; min E_net {r['E_net_min_J']:.3e} J (>= -1e-9: {'yes' if r['bound_holds'] else 'NO'};"
