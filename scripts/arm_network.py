@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from arm2_demo import LIFTED, perturbation, rms_norm  # noqa: E402
 
 from teleop_mj import params  # noqa: E402
-from teleop_mj.control.architectures import ArchGains  # noqa: E402
+from teleop_mj.params import Coupling  # noqa: E402
 from teleop_mj.control.observer import binomial_gains  # noqa: E402
 from teleop_mj.laws import task_space as ts  # noqa: E402
 from teleop_mj.laws.operator import Hand, Path as OpPath  # noqa: E402
@@ -76,7 +76,7 @@ def summary(pair, r, duration, log_every):
 def run_arch(model, arch, a):
     pair, kw = common(model, a.duration, a.log_every, a.amp)
     t0 = time.perf_counter()
-    r = arm_network.simulate_sites(model, arch, ArchGains(), beta=a.beta, delay=a.delay, jitter=a.jitter,
+    r = arm_network.simulate_sites(model, arch, Coupling(), beta=a.beta, delay=a.delay, jitter=a.jitter,
                                    loss=a.loss, seed=a.seed, tdpa=True, space=a.space, alpha=a.alpha, **kw)
     out = {"run": arch if a.space == "joint" else f"{arch} (task)", "delay_s": a.delay, "space": a.space,
            **summary(pair, r, a.duration, a.log_every),

@@ -13,7 +13,8 @@ import pytest
 
 from teleop_mj import params
 from teleop_mj.control import arm_sites
-from teleop_mj.control.architectures import ArchGains, make_sites
+from teleop_mj.control.architectures import make_sites
+from teleop_mj.params import Coupling
 from teleop_mj.control.observer import binomial_gains
 from teleop_mj.control.sites import LocalReading
 from teleop_mj.laws import passivity as tdpa_law
@@ -29,7 +30,7 @@ RUN = dict(hand=Hand(OP.M_h, OP.k_h, OP.b_h, OP.lambda_h - 1.0), path_params=OpP
 
 
 def sites(arch, duration, delay, tdpa=True):
-    return arm_network.simulate_sites(ARM2, arch, ArchGains(), beta=0.04, duration=duration, delay=delay, tdpa=tdpa,
+    return arm_network.simulate_sites(ARM2, arch, Coupling(), beta=0.04, duration=duration, delay=delay, tdpa=tdpa,
                                       **RUN)
 
 
@@ -125,12 +126,22 @@ def test_alike_arms_map_joints_onto_scaled_task_motions():
 
 def test_joint_space_needs_alike_arms():
     with pytest.raises(arm.ArmModelError, match="alike arms"):
-        arm_network.simulate_sites(TOUCH, "pf", ArchGains(), beta=0.1, duration=1e-3, **RUN)
+        arm_network.simulate_sites(TOUCH, "pf", Coupling(), beta=0.1, duration=1e-3, **RUN)
     with pytest.raises(ValueError, match="unknown architecture 'pq'"):
         arm_sites.make_arm_sites("pq", (), (), period=1e-4)
 
 
-@pytest.mark.parametrize("arch", ["pp", "pf", "wave"])
+@pytest.mark.parametrize("arch", ["pp", "pf"])
+def test_at_zero_delay_tdpa_dissipates_only_the_one_sample_lag_of_a_power_pair(arch):
+    """The standard observer counts this step's output before the other side's input of this step has arrived
+    (docs/network.md, as on the lever): the slave's controller dissipates that lag, the channel's balance stays
+    at rounding, and the torques stay within 0.5 % of the run with the controllers off."""
+    r, off = sites(arch, 0.2, 0.0), sites(arch, 0.2, 0.0, tdpa=False)
+    assert r["E_net_min_J"] >= -1e-9 and np.any(r["pc_s"] > 0.0)
+    assert np.abs(r["tau_s"] - off["tau_s"]).max() < 5e-3 * np.abs(off["tau_s"]).max()
+
+
+@pytest.mark.parametrize("arch", ["wave"])
 def test_tdpa_never_acts_at_zero_delay_with_a_passive_coupling(arch):
     r = sites(arch, 0.2, 0.0)
     assert np.all(r["pc_m"] == 0.0) and np.all(r["pc_s"] == 0.0)
@@ -146,12 +157,13 @@ def test_tdpa_never_acts_at_zero_delay_with_a_passive_coupling(arch):
 @pytest.mark.parametrize("path, alpha, beta, amp", [(ARM2, 0.2, 0.04, 0.2), (TOUCH, 0.25, 0.1, -0.02)])
 def test_task_space_coupling_of_any_pair(path, alpha, beta, amp):
     """space="task": one axis per task axis, for unlike arms too (touch_ur5e: 3 and 6 joints, the slave's null space
-    held); on a wire TDPA never acts on pf, the master tracks, and the run is the one with the controllers off."""
+    held); on a wire pf's TDPA dissipates only the standard observer's one-sample lag (the balance at rounding, the
+    torques within 1 % of the run with the controllers off) and the master tracks."""
     kw = dict(RUN, path_params=OpPath(amp, OP.t_turn, 1), space="task", alpha=alpha, beta=beta, duration=0.2)
-    on = arm_network.simulate_sites(path, "pf", ArchGains(), tdpa=True, **kw)
-    off = arm_network.simulate_sites(path, "pf", ArchGains(), tdpa=False, **kw)
-    assert np.all(on["pc_m"] == 0.0) and np.all(on["pc_s"] == 0.0) and on["E_net_min_J"] == 0.0
-    np.testing.assert_array_equal(on["tau_s"], off["tau_s"])
+    on = arm_network.simulate_sites(path, "pf", Coupling(), tdpa=True, **kw)
+    off = arm_network.simulate_sites(path, "pf", Coupling(), tdpa=False, **kw)
+    assert on["E_net_min_J"] >= -1e-9
+    assert np.abs(on["tau_s"] - off["tau_s"]).max() <= 1e-2 * np.abs(off["tau_s"]).max()
     assert np.abs(on["x_m"]).max() > 5e-4 and np.abs(on["e_P"]).max() < 0.05 * np.abs(on["x_m"]).max()
     assert on["similarity_residual"] is None and on["rho"] == alpha
 

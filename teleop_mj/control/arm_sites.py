@@ -58,8 +58,8 @@ def joint_constants(side, *, alpha, beta, period, K_s, D_s, K_m, D_m, B_m, b, m_
 
 
 def joint_gains(gains, J_m, J_s, M_m, M_s, alpha, beta) -> dict:
-    """Per-joint gains of alike arms from the lever's tip gains ``gains`` (teleop_mj.control.architectures.
-    ArchGains, N/m and N s/m at a tip): a tip gain G seen through joint i alone is G (J^T J)_ii, the joint's
+    """Per-joint gains of alike arms from the lever's tip gains ``gains`` (the scenario's [coupling],
+    teleop_mj.params.Coupling, N/m and N s/m at a tip): a tip gain G seen through joint i alone is G (J^T J)_ii, the joint's
     squared lever arm at the rest pose (J_m, J_s: the task Jacobians there; M_m, M_s: the joint-space mass
     matrices, whose diagonals are the 4ch Z terms' masses). The wave impedance follows the lever's rule
     b ~ beta D_s / alpha per joint. Returns the keyword arguments of ``joint_constants``."""
@@ -121,6 +121,19 @@ class AxesHalf:
         self.saturated = 1.0 if any(s.saturated for s in self.s) else 0.0
         return tau
 
+    def applied(self, q, dq, f, remote, pc: float) -> float:
+        """phi: the share of the damping ``pc`` every axis's motor applies (teleop_mj.laws.passivity.applied per
+        axis, the smallest: that damping on every axis is then within each axis's limit, so the dissipation booked
+        is the one applied); the state is left as it is (after ``port`` this step)."""
+        have = remote is not None
+        phi = 1.0
+        for a in range(self.k):
+            cu, args = law.unlimited(self.c[a]), (float(q[a]), float(dq[a]), float(f[a]), have, self._rx(remote, a))
+            tau_0 = self._step(cu, self.s[a], *args, 0.0, 0.0)[0]
+            tau_pc = self._step(cu, self.s[a], *args, pc, 0.0)[0]
+            phi = min(phi, tdpa_law.applied(tau_0, tau_pc, self.c[a].tau_max))
+        return phi
+
 
 class AxesTDPA:
     """A vector half with one passivity observer (and, with ``act``, controller) at its port: power F . v over
@@ -154,6 +167,9 @@ class AxesTDPA:
         p_in, p_out, F, v = self.half.port(q, dq, f, inner)
         P_in, P_out, F_n, v_n = tdpa_law.axes(p_in, p_out, F, v, self.natural)
         pc = self.port.step(P_in, P_out, F_n, v_n, E_there)
+        if self.port.state.booked > 0.0:  # only the dissipation the motors apply stays booked (the lever's rule)
+            self.port.state = tdpa_law.book(self.port.state, self.half.applied(q, dq, f, inner, pc))
+            pc = self.port.state.damping
         return self.half.step(q, dq, f, inner, pc)
 
 

@@ -83,7 +83,7 @@ def simulate_sites(path, arch, gains, *, beta, hand, path_params, duration, K_h,
 
     Joint space: joint i of the master with joint i of the slave, angles from the rest pose 1:1 (alpha = 1 in
     the channel), so the task motions are x_m = rho x_s (``similarity``); the joint force scale is rho beta, so
-    that f_h = -beta f_e in task space. gains: the lever's tip gains (teleop_mj.control.architectures.ArchGains),
+    that f_h = -beta f_e in task space. gains: the lever's tip gains (teleop_mj.params.Coupling),
     mapped to each joint by ``arm_sites.joint_gains``. Each site adds its side's nominal bias c_n(q, dq) and
     clips to its motors' limits. Returns a dict of arrays logged every ``log_every`` steps (e_P = x_m - rho x_s
     and e_F = f_h + beta f_e in task space, E_net = W_m + W_s; ``similarity_residual``: how far the arms are from
