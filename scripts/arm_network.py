@@ -1,4 +1,4 @@
-"""GROUNDWORK: arm2's two sites over a delayed channel, on the loops of teleop_mj.physics.arm_network (the engines
+"""GROUNDWORK: arm2's two sites over a delayed channel, on the loops of teleop_mj.engine.arm_network (the engines
 and the command line do not take arms yet; the lever's runs use none of this).
 
 1. The classic architectures per joint (pp, pf, 4ch, wave: joint space, the arms being alike), TDPA at both
@@ -41,7 +41,8 @@ from teleop_mj.params import Coupling  # noqa: E402
 from teleop_mj.control.observer import binomial_gains  # noqa: E402
 from teleop_mj.laws import task_space as ts  # noqa: E402
 from teleop_mj.laws.operator import Hand, Path as OpPath  # noqa: E402
-from teleop_mj.physics import arm, arm_network  # noqa: E402
+from teleop_mj.engine import arm_network  # noqa: E402
+from teleop_mj.physics import arm  # noqa: E402
 
 BOUND = -1e-9  # J: min E_net must stay above it
 

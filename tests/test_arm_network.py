@@ -1,6 +1,6 @@
 """Arms over a channel (groundwork, docs/robots.md "Over a network"): the classic architectures per joint with one
 TDPA port per side (teleop_mj.control.arm_sites, laws.passivity.axes), their two-site loop and the paper's method
-split causally (teleop_mj.physics.arm_network). Short runs (<= 1 s simulated)."""
+split causally (teleop_mj.engine.arm_network). Short runs (<= 1 s simulated)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ from teleop_mj.control.sites import LocalReading
 from teleop_mj.laws import passivity as tdpa_law
 from teleop_mj.laws import task_space as ts
 from teleop_mj.laws.operator import Hand, Path as OpPath
-from teleop_mj.physics import arm, arm_network
+from teleop_mj.engine import arm_network
+from teleop_mj.physics import arm
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM2, TOUCH = ROOT / "assets" / "arm2.xml", ROOT / "assets" / "touch_ur5e.xml"

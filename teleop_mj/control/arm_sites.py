@@ -1,6 +1,6 @@
 """The classic architectures (pp, pf, 4ch, wave) with TDPA on n-DOF arms, per DOF: site halves over vectors.
 
-GROUNDWORK (docs/robots.md, "Over a network"): teleop_mj.physics.arm_network runs these on its own loop; the
+GROUNDWORK (docs/robots.md, "Over a network"): teleop_mj.engine.arm_network runs these on its own loop; the
 engines, the registry and the command line do not take arms yet.
 
 A half here is k copies of one scalar half of teleop_mj.laws.architectures, one per axis, each with its own
